@@ -1,0 +1,47 @@
+"""The ``finger-tap`` command: one console script, one subcommand per job.
+
+Each subcommand lives in ``finger_tap.commands.<name>`` and provides
+``register(subparsers)``, which adds its parser and sets ``func``. Bad input
+(:class:`~finger_tap.errors.InputError`) exits with status 2 and a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from finger_tap import __version__
+from finger_tap.errors import InputError
+
+#: Subcommands, in the order ``--help`` lists them.
+COMMANDS = ("simulate",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="finger-tap",
+        description="Musculoskeletal simulation and optimal control of rapid index-finger tapping.",
+    )
+    parser.add_argument("--version", action="version", version=f"finger-tap {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"finger_tap.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"finger-tap {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"finger-tap {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,262 @@
+"""Forward simulation of the tapping task: whole trajectories, and batched costs.
+
+Integrator: classical RK4 with a fixed step (default 0.5 ms, ``simulation.time_step``).
+Fixed steps make J a smooth function of the coefficients, which batched finite-difference
+gradients need (adaptive step control makes J jump at the tolerance level); RK4's
+stability interval (|lambda h| < 2.78) covers the Jacobian eigenvalues met here
+(up to about 3e3 1/s, so h < 0.9 ms); the step is chosen for accuracy (theta within
+1e-5 rad of a converged reference, see ``test/test_convergence.py``). Excitations are
+sampled at the RK4 stage times (every half step), so the series is evaluated once per
+grid and not inside the loop. Cost integrals use the trapezoid rule on the step grid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, prange
+
+from finger_tap.model import layout as L
+from finger_tap.model.dynamics import joint_torque, rk4_step
+from finger_tap.model.excitation import Excitation, fourier_basis
+from finger_tap.model.muscle import clamp_activation, contraction, musculotendon_length, static_fiber_length
+from finger_tap.model.parameters import Parameters
+
+
+@dataclass(frozen=True)
+class TimeGrid:
+    """Fixed-step grid on [0, t_end]: ``n_steps`` steps of ``step`` s, output every ``stride`` steps."""
+
+    t_end: float  #: s
+    step: float  #: s
+    n_steps: int
+    stride: int = 1
+
+    @classmethod
+    def make(cls, t_end: float, max_step: float, dt_out: float | None = None) -> TimeGrid:
+        """Largest step <= max_step that lands exactly on t_end (and on every output time).
+
+        With ``dt_out`` the output spacing is rounded so a whole number of samples spans t_end.
+        """
+        if not (math.isfinite(t_end) and t_end > 0):
+            raise ValueError(f"t_end must be a positive finite time in s, got {t_end!r}")
+        if dt_out is None:
+            n = math.ceil(t_end / max_step - 1e-9)
+            return cls(t_end, t_end / n, n, 1)
+        if not (math.isfinite(dt_out) and 0 < dt_out <= t_end):
+            raise ValueError(f"dt_out must be in (0, t_end = {t_end:g}] s, got {dt_out!r}")
+        samples = max(1, round(t_end / dt_out))
+        stride = math.ceil(t_end / samples / max_step - 1e-9)
+        return cls(t_end, t_end / (samples * stride), samples * stride, stride)
+
+    @property
+    def stage_times(self) -> np.ndarray:
+        """Times of the RK4 stages: every half step, 2 n + 1 values, s."""
+        return np.arange(2 * self.n_steps + 1) * (0.5 * self.step)
+
+    @property
+    def output_times(self) -> np.ndarray:
+        """Times of the stored samples, s."""
+        return np.arange(self.n_steps // self.stride + 1) * (self.step * self.stride)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated run. Arrays are sampled at ``t``; per-muscle arrays have columns flexor, extensor."""
+
+    t: np.ndarray  #: s
+    theta: np.ndarray  #: rad, MCP angle, flexion positive
+    omega: np.ndarray  #: rad/s
+    theta_desired: np.ndarray  #: rad
+    excitation: np.ndarray = field(repr=False)  #: u, (n, 2)
+    activation: np.ndarray = field(repr=False)  #: a, (n, 2)
+    fiber_length: np.ndarray = field(repr=False)  #: l_ce, m, (n, 2)
+    fiber_velocity: np.ndarray = field(repr=False)  #: v_ce, m/s, (n, 2), negative shortening
+    tendon_force: np.ndarray = field(repr=False)  #: N, (n, 2)
+    muscle_torque: np.ndarray = field(repr=False)  #: N m, r_f F_f - r_e F_e
+    effort: float = 0.0  #: J1
+    tracking: float = 0.0  #: J2
+    cost: float = 0.0  #: J = mu J1 + (1 - mu) J2
+
+    CSV_COLUMNS = (
+        "t", "theta", "omega", "theta_desired", "u_flexor", "u_extensor", "a_flexor", "a_extensor",
+        "lce_flexor", "lce_extensor", "vce_flexor", "vce_extensor", "force_flexor", "force_extensor",
+    )
+
+    def table(self) -> np.ndarray:
+        """(n, 14) array in :attr:`CSV_COLUMNS` order."""
+        return np.column_stack([
+            self.t, self.theta, self.omega, self.theta_desired, self.excitation, self.activation,
+            self.fiber_length, self.fiber_velocity, self.tendon_force,
+        ])
+
+    def write_csv(self, path) -> None:
+        """CSV with a header row of :attr:`CSV_COLUMNS`, SI units."""
+        np.savetxt(path, self.table(), delimiter=",", header=",".join(self.CSV_COLUMNS), comments="", fmt="%.10g")
+
+
+def desired_angle(t: np.ndarray, amplitude: float, frequency: float) -> np.ndarray:
+    """theta_d(t) = A sin(2 pi f t), rad."""
+    return amplitude * np.sin(2.0 * math.pi * frequency * np.asarray(t, dtype=float))
+
+
+def initial_state(params: Parameters, u0: np.ndarray, theta0: float | None = None,
+                  omega0: float | None = None) -> np.ndarray:
+    """MODEL.md section 6 initial state (6,): theta_d(0), theta_d'(0), a = u(0), fibres static.
+
+    ``theta0``/``omega0`` override the finger state; activations are u(0) clamped to
+    [a_min, 1] and fibre lengths solve the static tendon-fibre equilibrium (v = 0).
+    """
+    task = params.task
+    theta = 0.0 if theta0 is None else float(theta0)
+    omega = 2.0 * math.pi * task.frequency * task.amplitude if omega0 is None else float(omega0)
+    return _initial_state(params.packed(), float(u0[0]), float(u0[1]), theta, omega)
+
+
+@njit(cache=True)
+def _initial_state(p, u_f, u_e, theta, omega):
+    a_f = clamp_activation(u_f, p[L.A_MIN])
+    a_e = clamp_activation(u_e, p[L.A_MIN])
+    l_f = static_fiber_length(a_f, musculotendon_length(theta, p, L.FLEXOR), p, L.FLEXOR)
+    l_e = static_fiber_length(a_e, musculotendon_length(theta, p, L.EXTENSOR), p, L.EXTENSOR)
+    return np.array([theta, omega, a_f, a_e, l_f, l_e])
+
+
+@njit(cache=True)
+def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
+    """RK4 over the grid; u (2n+1, 2) at half steps, theta_d (n+1,). Fills ``out`` every stride steps.
+
+    Returns (J1, J2) by the trapezoid rule. ``out`` may have zero rows (costs only).
+    """
+    n = (u.shape[0] - 1) // 2
+    x0_, x1, x2, x3, x4, x5 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]
+    store = out.shape[0] > 0
+    if store:
+        out[0, 0], out[0, 1], out[0, 2], out[0, 3], out[0, 4], out[0, 5] = x0_, x1, x2, x3, x4, x5
+    e_prev = x2 * x2 + x3 * x3
+    r = (x0_ - theta_d[0]) / amplitude
+    t_prev = r * r
+    j1 = 0.0
+    j2 = 0.0
+    for k in range(n):
+        x0_, x1, x2, x3, x4, x5 = rk4_step(
+            x0_, x1, x2, x3, x4, x5,
+            u[2 * k, 0], u[2 * k, 1], u[2 * k + 1, 0], u[2 * k + 1, 1], u[2 * k + 2, 0], u[2 * k + 2, 1],
+            h, p,
+        )
+        e = x2 * x2 + x3 * x3
+        r = (x0_ - theta_d[k + 1]) / amplitude
+        tr = r * r
+        j1 += 0.5 * h * (e_prev + e)
+        j2 += 0.5 * h * (t_prev + tr)
+        e_prev = e
+        t_prev = tr
+        if store and (k + 1) % stride == 0:
+            i = (k + 1) // stride
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x0_, x1, x2, x3, x4, x5
+    t_end = n * h
+    return j1 / t_end, j2 / t_end
+
+
+@njit(cache=True, parallel=True)
+def _batch_costs(p, u, h, theta_d, amplitude, theta0, omega0):
+    """(B, 2) array of (J1, J2) for B excitation grids u (B, 2n+1, 2), in parallel."""
+    b = u.shape[0]
+    result = np.empty((b, 2))
+    empty = np.empty((0, 6))
+    for i in prange(b):
+        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], theta0, omega0)
+        j1, j2 = _integrate(p, u[i], h, x0, theta_d, amplitude, empty, 1)
+        result[i, 0] = j1
+        result[i, 1] = j2
+    return result
+
+
+@njit(cache=True)
+def _muscle_outputs(p, states):
+    """Fibre velocity (m/s), tendon force (N) per muscle and net muscle torque (N m) at each state."""
+    n = states.shape[0]
+    v = np.empty((n, 2))
+    f = np.empty((n, 2))
+    torque = np.empty(n)
+    for i in range(n):
+        theta = states[i, 0]
+        lmt_f = musculotendon_length(theta, p, L.FLEXOR)
+        lmt_e = musculotendon_length(theta, p, L.EXTENSOR)
+        v[i, 0], ft_f = contraction(states[i, 2], states[i, 4], lmt_f, p, L.FLEXOR)
+        v[i, 1], ft_e = contraction(states[i, 3], states[i, 5], lmt_e, p, L.EXTENSOR)
+        f[i, 0] = ft_f * p[L.FLEXOR + L.F_MAX]
+        f[i, 1] = ft_e * p[L.EXTENSOR + L.F_MAX]
+        torque[i] = joint_torque(ft_f, ft_e, p)
+    return v, f, torque
+
+
+def muscle_outputs(params: Parameters, states: np.ndarray):
+    """(fiber_velocity (n, 2) m/s, tendon_force (n, 2) N, muscle_torque (n,) N m) of states (n, 6)."""
+    return _muscle_outputs(params.packed(), np.ascontiguousarray(states, dtype=float).reshape(-1, 6))
+
+
+def total_cost(params: Parameters, effort: float, tracking: float) -> float:
+    """J = mu J1 + (1 - mu) J2."""
+    mu = params.task.effort_weight
+    return mu * effort + (1.0 - mu) * tracking
+
+
+def simulate(params: Parameters, excitation: Excitation, t_end: float | None = None,
+             theta0: float | None = None, omega0: float | None = None,
+             dt_out: float | None = None) -> Trajectory:
+    """Simulate the finger driven by ``excitation`` from the MODEL.md initial state.
+
+    ``t_end`` defaults to task.cycles / task.frequency (s); theta_d uses the task's
+    amplitude and frequency. ``dt_out`` (s) sets the output spacing (default: every step).
+    """
+    task = params.task
+    t_end = task.duration if t_end is None else float(t_end)
+    grid = TimeGrid.make(t_end, params.simulation.time_step, dt_out)
+    u = excitation.evaluate(grid.stage_times)
+    theta_d_steps = desired_angle(grid.stage_times[::2], task.amplitude, task.frequency)
+    x0 = initial_state(params, u[0], theta0, omega0)
+    p = params.packed()
+    states = np.empty((grid.n_steps // grid.stride + 1, 6))
+    j1, j2 = _integrate(p, u, grid.step, x0, theta_d_steps, task.amplitude, states, grid.stride)
+    t = grid.output_times
+    v, f, torque = _muscle_outputs(p, states)
+    return Trajectory(
+        t=t, theta=states[:, 0], omega=states[:, 1],
+        theta_desired=desired_angle(t, task.amplitude, task.frequency),
+        excitation=u[:: 2 * grid.stride], activation=states[:, 2:4], fiber_length=states[:, 4:6],
+        fiber_velocity=v, tendon_force=f, muscle_torque=torque,
+        effort=j1, tracking=j2, cost=total_cost(params, j1, j2),
+    )
+
+
+class BatchSimulator:
+    """Costs of many coefficient sets at one task, in one compiled parallel call.
+
+    The excitation basis on the stage grid is built once; each call maps (B, 2, 2K+1)
+    linear-form coefficients to (B,) arrays J1, J2 and J.
+    """
+
+    def __init__(self, params: Parameters, frequency: float | None = None):
+        task = params.task
+        self.params = params
+        self.frequency = task.frequency if frequency is None else float(frequency)
+        self.grid = TimeGrid.make(task.cycles / self.frequency, params.simulation.time_step)
+        self.basis = fourier_basis(self.frequency, self.grid.stage_times, task.fourier_order)
+        self.theta_d = desired_angle(self.grid.stage_times[::2], task.amplitude, self.frequency)
+        self.omega0 = 2.0 * math.pi * self.frequency * task.amplitude
+        self._p = params.packed()
+
+    def excitations(self, linear: np.ndarray) -> np.ndarray:
+        """(B, 2n+1, 2) excitations on the stage grid for (B, 2, 2K+1) linear coefficients."""
+        linear = np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1])
+        return np.ascontiguousarray(np.einsum("sk,bmk->bsm", self.basis, linear))
+
+    def costs(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(J1, J2, J) arrays for (B, 2, 2K+1) (or (B, 2(2K+1))) linear-form coefficients."""
+        res = _batch_costs(self._p, self.excitations(linear), self.grid.step, self.theta_d,
+                           self.params.task.amplitude, 0.0, self.omega0)
+        j1, j2 = res[:, 0], res[:, 1]
+        return j1, j2, total_cost(self.params, j1, j2)
