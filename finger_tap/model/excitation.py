@@ -54,7 +54,7 @@ def fourier_basis(frequency: float, t: np.ndarray, order: int) -> np.ndarray:
     return _basis(float(frequency), np.ascontiguousarray(np.asarray(t, dtype=float).ravel()), int(order))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _basis(frequency, t, order):
     # Angle addition from cos(w t), sin(w t): two trigonometric calls per sample.
     out = np.empty((t.size, 2 * order + 1))

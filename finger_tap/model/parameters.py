@@ -82,7 +82,8 @@ SCHEMA: dict[str, Spec] = {
     "muscle.active_shape": Spec(0.45, 0.0, INF, ""),
     "muscle.passive_shape": Spec(5.0, 0.0, INF, ""),
     "muscle.force_velocity_shape": Spec(0.25, 0.0, INF, ""),
-    "muscle.max_lengthening_force": Spec(1.4, 1.0, INF, ""),
+    # above 1 / 0.95 so the force-velocity band edge 0.95 Flen a f_l lies on the lengthening branch
+    "muscle.max_lengthening_force": Spec(1.4, 1.0 / 0.95, INF, ""),
     "task.frequency": Spec(2.0, 0.0, 100.0, "Hz"),
     "task.amplitude": Spec(0.31, 0.0, math.pi / 2, "rad"),
     "task.cycles": Spec(3, 1, 1000, "", low_open=False, integer=True),

@@ -115,7 +115,7 @@ def initial_state(params: Parameters, u0: np.ndarray, theta0: float | None = Non
     return _initial_state(params.packed(), float(u0[0]), float(u0[1]), theta, omega)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _initial_state(p, u_f, u_e, theta, omega):
     a_f = clamp_activation(u_f, p[L.A_MIN])
     a_e = clamp_activation(u_e, p[L.A_MIN])
@@ -124,7 +124,7 @@ def _initial_state(p, u_f, u_e, theta, omega):
     return np.array([theta, omega, a_f, a_e, l_f, l_e])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
     """RK4 over the grid; u (2n+1, 2) at half steps, theta_d (n+1,). Fills ``out`` every stride steps.
 
@@ -160,7 +160,7 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
     return j1 / t_end, j2 / t_end
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _batch_costs(p, u, h, theta_d, amplitude, theta0, omega0):
     """(B, 2) array of (J1, J2) for B excitation grids u (B, 2n+1, 2), in parallel."""
     b = u.shape[0]
@@ -174,7 +174,7 @@ def _batch_costs(p, u, h, theta_d, amplitude, theta0, omega0):
     return result
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _muscle_outputs(p, states):
     """Fibre velocity (m/s), tendon force (N) per muscle and net muscle torque (N m) at each state."""
     n = states.shape[0]
@@ -185,8 +185,8 @@ def _muscle_outputs(p, states):
         theta = states[i, 0]
         lmt_f = musculotendon_length(theta, p, L.FLEXOR)
         lmt_e = musculotendon_length(theta, p, L.EXTENSOR)
-        v[i, 0], ft_f = contraction(states[i, 2], states[i, 4], lmt_f, p, L.FLEXOR)
-        v[i, 1], ft_e = contraction(states[i, 3], states[i, 5], lmt_e, p, L.EXTENSOR)
+        v[i, 0], ft_f, _ = contraction(states[i, 2], states[i, 4], lmt_f, p, L.FLEXOR)
+        v[i, 1], ft_e, _ = contraction(states[i, 3], states[i, 5], lmt_e, p, L.EXTENSOR)
         f[i, 0] = ft_f * p[L.FLEXOR + L.F_MAX]
         f[i, 1] = ft_e * p[L.EXTENSOR + L.F_MAX]
         torque[i] = joint_torque(ft_f, ft_e, p)

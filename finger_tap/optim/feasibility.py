@@ -1,0 +1,53 @@
+"""The bound 0 <= u <= 1 on a time grid: constraint matrix, violation check and affine repair.
+
+u is linear in the linear-form coefficients, u(t_j) = B(t_j) c, so the bound is a
+set of linear inequalities on a grid over one period (the series is periodic).
+Coefficient arrays here are (..., 2, 2K + 1), rows flexor and extensor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from finger_tap.model.excitation import fourier_basis
+
+#: Constraint samples per period per harmonic of the series (times 2K + 1 columns).
+GRID_PER_COEFFICIENT = 10
+#: Samples of the fine check grid per constraint sample.
+FINE_FACTOR = 10
+
+
+def period_grid(order: int, factor: int = 1) -> np.ndarray:
+    """Normalized basis matrix on ``factor * GRID_PER_COEFFICIENT * (2K + 1)`` points of one period.
+
+    The frequency is 1 Hz; u is periodic, so sampling t / tau_d in [0, 1) covers every frequency.
+    """
+    n = factor * GRID_PER_COEFFICIENT * (2 * order + 1)
+    return fourier_basis(1.0, np.arange(n) / n, order)
+
+
+def bound_violation(linear: np.ndarray, basis: np.ndarray) -> float:
+    """Largest excursion of any muscle's u below 0 or above 1 on the grid of ``basis`` (0 if feasible)."""
+    u = np.asarray(linear, dtype=float).reshape(-1, basis.shape[1]) @ basis.T
+    return float(max(0.0, -u.min(), u.max() - 1.0))
+
+
+def repair(linear: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
+    """Coefficients mapped affinely, per muscle, so u stays in [margin, 1 - margin] on the fine grid.
+
+    Each muscle's range [lo, hi] is mapped onto [max(lo, margin), min(hi, 1 - margin)]:
+    a feasible muscle is unchanged; otherwise the oscillating part is scaled down and
+    the mean shifted, which keeps the waveform's shape. Works on (..., 2, 2K + 1).
+    """
+    linear = np.array(linear, dtype=float)
+    basis = period_grid(order, FINE_FACTOR)
+    u = np.einsum("sk,...k->...s", basis, linear)
+    lo, hi = u.min(axis=-1), u.max(axis=-1)
+    new_lo = np.clip(lo, margin, 1.0 - margin)
+    new_hi = np.clip(hi, new_lo, 1.0 - margin)
+    span = hi - lo
+    scale = np.where(span > 1e-12, (new_hi - new_lo) / np.where(span > 1e-12, span, 1.0), 0.0)
+    mean = 0.5 * linear[..., 0]
+    linear[..., 1:] *= scale[..., None]
+    linear[..., 0] = 2.0 * (new_lo + (mean - lo) * scale)
+    return linear
