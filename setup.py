@@ -27,6 +27,5 @@ setup(
     maintainer_email="finger-tap@example.org",
     description="Musculoskeletal simulation and optimal control of rapid index-finger tapping",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={"console_scripts": CONSOLE_SCRIPTS},
 )

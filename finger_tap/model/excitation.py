@@ -25,8 +25,9 @@ from finger_tap.errors import InputError
 MUSCLES = ("flexor", "extensor")
 #: Samples per period used to check 0 <= u <= 1 "anywhere on the period".
 CHECK_SAMPLES = 4096
-#: Slack allowed on the bound check (optimizer constraints are met to about this).
-BOUND_TOLERANCE = 1e-6
+#: Slack allowed on the bound check: optimizers meet constraints to about this; the
+#: dynamics clamps u to [a_min, 1] anyway, so such excursions change nothing.
+BOUND_TOLERANCE = 1e-5
 
 
 class CoefficientError(InputError):

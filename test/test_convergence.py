@@ -1,0 +1,31 @@
+"""The fixed-step RK4 converges under step refinement on realistic tapping inputs."""
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_tap.model import defaults, load_coefficients
+from finger_tap.model.convergence import step_refinement
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("frequency", [2, 6])
+def test_theta_error_shrinks_with_the_step(frequency):
+    exc = load_coefficients(DATA / f"coefficients_{frequency}hz.yaml")
+    rows = step_refinement(defaults().replace(**{"task.frequency": exc.frequency}), exc)
+    errors = [r["theta_error"] for r in rows]
+    assert all(b < a for a, b in itertools.pairwise(errors)), errors
+    orders = [r["order"] for r in rows[1:]]
+    # RK4 drops to about second order at the model's kinks (force-velocity branch, activation switch)
+    assert min(orders) > 1.0 and np.mean(orders) > 1.5, orders
+
+
+def test_default_step_meets_the_accuracy_target_at_2hz():
+    exc = load_coefficients(DATA / "coefficients_2hz.yaml")
+    params = defaults()
+    rows = step_refinement(params, exc, steps=(params.simulation.time_step,))
+    assert rows[0]["theta_error"] < 1e-5
+    assert rows[0]["cost_error"] < 1e-6

@@ -1,0 +1,103 @@
+"""Finger equation of motion, initial state, stiffness estimate and conservation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from finger_tap.model import Excitation, defaults, initial_state, load_coefficients, simulate
+from finger_tap.model import layout as L
+from finger_tap.model.dynamics import derivatives, rk4_step
+from finger_tap.model.muscle import musculotendon_length, tendon_force
+
+P = defaults()
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def _without_muscles():
+    p = P.packed()
+    p[L.FLEXOR + L.F_MAX] = 0.0
+    p[L.EXTENSOR + L.F_MAX] = 0.0
+    return p
+
+
+@pytest.mark.parametrize("theta", [-1.0, 0.0, 0.31, 1.2])
+def test_gravity_only_acceleration(theta):
+    p = _without_muscles()
+    d = derivatives(theta, 0.7, 0.3, 0.3, 0.17, 0.17, 0.5, 0.5, p)
+    f = P.finger
+    assert d[0] == 0.7
+    assert d[1] == pytest.approx(f.mass * f.gravity * f.com_distance * math.cos(theta) / f.inertia, rel=1e-14)
+
+
+def test_muscle_torque_enters_with_moment_arms():
+    p = P.packed()
+    theta, lf, le = 0.1, 0.17, 0.172
+    d = derivatives(theta, 0.0, 0.5, 0.5, lf, le, 0.5, 0.5, p)
+    ft = [
+        tendon_force((musculotendon_length(theta, p, base) - lce) / 0.15 - 1, P.tendon_toe_strain,
+                     P.tendon_linear_stiffness)[0]
+        for base, lce in ((L.FLEXOR, lf), (L.EXTENSOR, le))
+    ]
+    f = P.finger
+    torque = 0.01 * 310.5 * ft[0] - 0.01 * 102.5 * ft[1]
+    assert ft[0] > 0 and ft[1] > 0
+    assert d[1] == pytest.approx((f.mass * f.gravity * f.com_distance * math.cos(theta) + torque) / f.inertia)
+
+
+def test_pendulum_without_muscles_conserves_energy():
+    p = _without_muscles()
+    f = P.finger
+    energy = lambda th, om: 0.5 * f.inertia * om**2 - f.mass * f.gravity * f.com_distance * math.sin(th)  # noqa: E731
+    x = (0.0, 0.0, 0.01, 0.01, 0.17, 0.17)
+    e0 = energy(x[0], x[1])
+    for _ in range(4000):  # 2 s at 0.5 ms: the finger swings like a pendulum
+        x = rk4_step(*x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 5e-4, p)
+    assert abs(x[0]) > 0.1
+    assert energy(x[0], x[1]) == pytest.approx(e0, abs=1e-9 * f.mass * f.gravity * f.com_distance)
+
+
+def test_initial_state_is_static_equilibrium():
+    exc = load_coefficients(DATA / "coefficients_2hz.yaml")
+    u0 = exc.evaluate(0.0)[0]
+    x0 = initial_state(P, u0)
+    assert x0[0] == 0.0
+    assert x0[1] == pytest.approx(2 * math.pi * 2.0 * 0.31)
+    assert x0[2:4] == pytest.approx(np.clip(u0, 0.01, 1.0))
+    d = derivatives(*x0, *u0, P.packed())
+    assert abs(d[4]) < 1e-9 and abs(d[5]) < 1e-9  # fibre velocities vanish
+
+
+def test_stiffness_estimate_matches_jacobian_spectral_radius():
+    # A state far from tapping (both muscles idle, finger flexed by gravity) is stiff.
+    exc = Excitation(2.0, np.zeros(15), np.zeros(15))
+    tr = simulate(P, exc, t_end=0.3, dt_out=1e-3)
+    p = P.packed()
+    ratios = []
+    for i in range(0, tr.t.size, 10):
+        x = np.array([tr.theta[i], tr.omega[i], *tr.activation[i], *tr.fiber_length[i]])
+        u = tr.excitation[i]
+        jac = np.empty((6, 6))
+        for j in range(6):
+            dx = np.zeros(6)
+            dx[j] = 1e-7 * max(1.0, abs(x[j]))
+            jac[:, j] = (np.array(derivatives(*(x + dx), *u, p)[:6]) - np.array(derivatives(*(x - dx), *u, p)[:6]))
+            jac[:, j] /= 2 * dx[j]
+        radius = np.abs(np.linalg.eigvals(jac)).max()
+        if radius > 1000:
+            ratios.append(derivatives(*x, *u, p)[6] / radius)
+    assert len(ratios) > 5
+    assert 0.8 < min(ratios) and max(ratios) < 1.2
+
+
+def test_stiff_states_are_substepped_not_diverging():
+    # Full flexor, idle extensor: the finger spins and the extensor's fibre gets very stiff
+    # (|lambda| ~ 1e5 1/s, far beyond RK4's limit at 0.5 ms); the substeps keep it finite
+    # and agreeing with a 20x finer step.
+    flexor = np.zeros(15)
+    flexor[0] = 2.0
+    exc = Excitation(2.0, flexor, np.zeros(15))
+    coarse = simulate(P, exc, t_end=0.3, dt_out=1e-3)
+    fine = simulate(P.replace(**{"simulation.time_step": 2.5e-5}), exc, t_end=0.3, dt_out=1e-3)
+    assert np.all(np.isfinite(coarse.theta))
+    assert np.abs(coarse.theta - fine.theta).max() < 1e-4

@@ -1,0 +1,95 @@
+"""Fourier excitations: paper and linear forms, evaluation, validation, files."""
+
+import math
+
+import numpy as np
+import pytest
+
+from finger_tap.model import CoefficientError, Excitation, linear_to_paper, load_coefficients, paper_to_linear
+from finger_tap.model.excitation import fourier_basis, save_coefficients
+
+RNG = np.random.default_rng(7)
+
+
+def _paper_series(c, f, t):
+    k = (len(c) - 1) // 2
+    return c[0] / 2 + sum(c[n] * np.cos(2 * math.pi * n * f * t + c[k + n]) for n in range(1, k + 1))
+
+
+def test_paper_and_linear_forms_give_the_same_excitation():
+    f = 5.5
+    paper = np.concatenate([[0.8], RNG.uniform(0, 0.05, 7), RNG.uniform(-math.pi, math.pi, 7)])
+    exc = Excitation(f, paper, paper[::-1].copy() * 0 + paper)
+    t = np.linspace(0, 2 / f, 777)
+    np.testing.assert_allclose(exc.evaluate(t)[:, 0], _paper_series(paper, f, t), atol=1e-13)
+
+
+def test_linear_to_paper_round_trip():
+    paper = np.concatenate([[0.3], RNG.uniform(0.01, 1, 7), RNG.uniform(-3.1, 3.1, 7)])
+    np.testing.assert_allclose(linear_to_paper(paper_to_linear(paper)), paper, atol=1e-14)
+    linear = RNG.normal(size=(4, 15))
+    np.testing.assert_allclose(paper_to_linear(linear_to_paper(linear)), linear, atol=1e-14)
+
+
+def test_basis_is_the_trigonometric_design_matrix():
+    t = RNG.uniform(0, 1, 50)
+    b = fourier_basis(3.0, t, 7)
+    n = np.arange(1, 8)
+    np.testing.assert_allclose(b[:, 1:8], np.cos(2 * math.pi * 3.0 * np.outer(t, n)), atol=1e-13)
+    np.testing.assert_allclose(b[:, 8:], np.sin(2 * math.pi * 3.0 * np.outer(t, n)), atol=1e-13)
+    assert np.all(b[:, 0] == 0.5)
+
+
+def test_bounds_find_the_extremes_of_the_period():
+    paper = np.zeros(15)
+    paper[0], paper[1], paper[8] = 1.0, 0.4, 0.3  # 0.5 + 0.4 cos(w t + 0.3): range [0.1, 0.9]
+    exc = Excitation(2.0, paper, paper)
+    np.testing.assert_allclose(exc.bounds(), [[0.1, 0.9], [0.1, 0.9]], atol=1e-6)
+    assert exc.bound_violation() == 0.0
+
+
+@pytest.mark.parametrize(
+    ("flexor", "message"),
+    [
+        ([0.1] * 14, "'flexor' must have 15 coefficients, got 14"),
+        ([float("nan")] + [0.0] * 14, "'flexor' coefficients must be finite"),
+        ([2.4] + [0.0] * 14, "'flexor' excitation must stay in [0, 1] over the period, ranges over [1.2, 1.2]"),
+        ([0.2, 0.3] + [0.0] * 13, "'flexor' excitation must stay in [0, 1] over the period, ranges over [-0.2"),
+    ],
+)
+def test_validation_names_the_field(flexor, message):
+    exc = Excitation(2.0, np.array(flexor), np.full(15, 0.0))
+    with pytest.raises(CoefficientError, match=None) as info:
+        exc.validated(7)
+    assert message in str(info.value)
+
+
+def test_file_round_trip(tmp_path):
+    paper = np.concatenate([[0.5], RNG.uniform(0, 0.03, 7), RNG.uniform(-3, 3, 7)])
+    exc = Excitation(4.5, paper, paper * [1] + 0, 0.31)
+    path = tmp_path / "c.yaml"
+    save_coefficients(path, exc, {"J": 0.01, "starts": 4})
+    back = load_coefficients(path, 7)
+    assert back.frequency == 4.5 and back.amplitude == 0.31
+    np.testing.assert_array_equal(back.flexor, exc.flexor)
+    np.testing.assert_array_equal(back.extensor, exc.extensor)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("frequency: 2\nflexor: [1, 2\n", "malformed YAML"),
+        ("flexor: []\nextensor: []\n", "missing key 'frequency'"),
+        ("frequency: 2\nflexor: [0.1]\nextensor: [0.1]\nphase: 3\n", "unknown key 'phase'"),
+        ("frequency: -2\nflexor: [0.1, 0, 0]\nextensor: [0.1, 0, 0]\n",
+         "'frequency' must be a finite number in (0, 100] Hz"),
+        ("frequency: 2\nflexor: 0.1\nextensor: [0.1]\n", "'flexor' must be a list of numbers"),
+        ("[1, 2]\n", "expected a mapping"),
+    ],
+)
+def test_bad_files_are_rejected_with_the_field(tmp_path, text, message):
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(CoefficientError) as info:
+        load_coefficients(path, 7)
+    assert message in str(info.value)
