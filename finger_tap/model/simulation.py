@@ -161,14 +161,26 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _batch_costs(p, u, h, theta_d, amplitude, theta0, omega0):
-    """(B, 2) array of (J1, J2) for B excitation grids u (B, 2n+1, 2), in parallel."""
-    b = u.shape[0]
+def _batch_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
+    """(B, 2) array of (J1, J2) for linear-form coefficients (B, 2, 2K+1), in parallel.
+
+    Each set's excitations on the stage grid (basis (2n+1, 2K+1)) are formed in a
+    per-set buffer, so memory stays O(threads x grid) whatever the batch size.
+    """
+    b = coefficients.shape[0]
+    n_stage, n_coef = basis.shape
     result = np.empty((b, 2))
     empty = np.empty((0, 6))
     for i in prange(b):
-        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], theta0, omega0)
-        j1, j2 = _integrate(p, u[i], h, x0, theta_d, amplitude, empty, 1)
+        u = np.zeros((n_stage, 2))
+        for j in range(n_stage):
+            for m in range(2):
+                acc = 0.0
+                for k in range(n_coef):
+                    acc += basis[j, k] * coefficients[i, m, k]
+                u[j, m] = acc
+        x0 = _initial_state(p, u[0, 0], u[0, 1], theta0, omega0)
+        j1, j2 = _integrate(p, u, h, x0, theta_d, amplitude, empty, 1)
         result[i, 0] = j1
         result[i, 1] = j2
     return result
@@ -256,7 +268,8 @@ class BatchSimulator:
 
     def costs(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J1, J2, J) arrays for (B, 2, 2K+1) (or (B, 2(2K+1))) linear-form coefficients."""
-        res = _batch_costs(self._p, self.excitations(linear), self.grid.step, self.theta_d,
+        linear = np.ascontiguousarray(np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1]))
+        res = _batch_costs(self._p, self.basis, linear, self.grid.step, self.theta_d,
                            self.params.task.amplitude, 0.0, self.omega0)
         j1, j2 = res[:, 0], res[:, 1]
         return j1, j2, total_cost(self.params, j1, j2)
