@@ -160,29 +160,28 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
     return j1 / t_end, j2 / t_end
 
 
+@njit(cache=True, error_model="numpy")
+def _set_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
+    """(J1, J2) of one linear-form set (2, 2K+1); its excitations on the stage grid
+    (basis (2n+1, 2K+1)) are formed in a buffer of its own."""
+    n_stage, n_coef = basis.shape
+    u = np.zeros((n_stage, 2))
+    for j in range(n_stage):
+        for m in range(2):
+            acc = 0.0
+            for k in range(n_coef):
+                acc += basis[j, k] * coefficients[m, k]
+            u[j, m] = acc
+    x0 = _initial_state(p, u[0, 0], u[0, 1], theta0, omega0)
+    return _integrate(p, u, h, x0, theta_d, amplitude, np.empty((0, 6)), 1)
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
-    """(B, 2) array of (J1, J2) for linear-form coefficients (B, 2, 2K+1), in parallel.
-
-    Each set's excitations on the stage grid (basis (2n+1, 2K+1)) are formed in a
-    per-set buffer, so memory stays O(threads x grid) whatever the batch size.
-    """
-    b = coefficients.shape[0]
-    n_stage, n_coef = basis.shape
-    result = np.empty((b, 2))
-    empty = np.empty((0, 6))
-    for i in prange(b):
-        u = np.zeros((n_stage, 2))
-        for j in range(n_stage):
-            for m in range(2):
-                acc = 0.0
-                for k in range(n_coef):
-                    acc += basis[j, k] * coefficients[i, m, k]
-                u[j, m] = acc
-        x0 = _initial_state(p, u[0, 0], u[0, 1], theta0, omega0)
-        j1, j2 = _integrate(p, u, h, x0, theta_d, amplitude, empty, 1)
-        result[i, 0] = j1
-        result[i, 1] = j2
+    """(B, 2) array of (J1, J2) for (B, 2, 2K+1) linear-form coefficients, in parallel over B."""
+    result = np.empty((coefficients.shape[0], 2))
+    for i in prange(coefficients.shape[0]):
+        result[i, 0], result[i, 1] = _set_costs(p, basis, coefficients[i], h, theta_d, amplitude, theta0, omega0)
     return result
 
 
@@ -269,7 +268,11 @@ class BatchSimulator:
     def costs(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J1, J2, J) arrays for (B, 2, 2K+1) (or (B, 2(2K+1))) linear-form coefficients."""
         linear = np.ascontiguousarray(np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1]))
-        res = _batch_costs(self._p, self.basis, linear, self.grid.step, self.theta_d,
-                           self.params.task.amplitude, 0.0, self.omega0)
-        j1, j2 = res[:, 0], res[:, 1]
+        args = (self._p, self.basis, linear, self.grid.step, self.theta_d, self.params.task.amplitude, 0.0,
+                self.omega0)
+        if linear.shape[0] == 1:  # no thread pool for one set: waking it costs more than the run
+            j1, j2 = (np.array([v]) for v in _set_costs(*args[:2], linear[0], *args[3:]))
+        else:
+            res = _batch_costs(*args)
+            j1, j2 = res[:, 0], res[:, 1]
         return j1, j2, total_cost(self.params, j1, j2)
