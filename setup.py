@@ -9,6 +9,7 @@ PACKAGE = "finger_tap"
 #: Executables, one per node plus the `finger-tap` CLI (installed to lib/finger_tap for `ros2 run`).
 CONSOLE_SCRIPTS = [
     "finger-tap = finger_tap.cli:main",
+    "recorder = finger_tap.nodes.recorder:main",
 ]
 
 setup(

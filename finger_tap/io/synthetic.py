@@ -1,0 +1,177 @@
+"""Known finger_tap traffic for recorder tests and the recording benchmark.
+
+``python -m finger_tap.io.synthetic --rate 1000 --duration 3`` simulates the example coefficient
+file offline and publishes the trajectory on the finger_tap topics (issue 4's message layouts),
+paced by the wall clock at ``--rate`` Hz, with header stamps and ``/clock`` = simulation time.
+It waits until every publisher is matched by ``--subscribers`` subscriptions before the first
+message, waits for every reliable message to be acknowledged after the last, and prints one JSON
+line ``{"published": {topic: count}, ...}``. Late ticks are published at once, never skipped, so
+the count is exactly ``rate * duration`` per 1 kHz topic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from finger_tap.model import Trajectory, load_coefficients, load_parameters, simulate
+
+#: Topics at the tick rate (the /clock and cost topics have their own rates below).
+FAST_TOPICS = ("joint_states", "desired_joint_states", "muscle_excitation", "muscle_states", "/clock")
+#: Every topic this publisher can produce.
+ALL_TOPICS = (*FAST_TOPICS, "tracking_cost", "excitation_coefficients")
+#: Row labels of muscle_states' second dimension.
+MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
+MUSCLES = ("flexor", "extensor")
+#: tracking_cost is published every this many ticks.
+COST_EVERY = 100
+EXAMPLE_COEFFICIENTS = Path(__file__).resolve().parents[2] / "config" / "example_coefficients.yaml"
+
+
+def stamp(t: float) -> Time:
+    """builtin_interfaces/Time of t s."""
+    sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
+    return Time(sec=int(sec), nanosec=int(nsec))
+
+
+def layout_array(data: np.ndarray, dims: Sequence[tuple[str, int]]) -> Float64MultiArray:
+    """Float64MultiArray with row-major labelled dimensions."""
+    msg = Float64MultiArray(data=[float(x) for x in np.ravel(data)])
+    stride = int(np.prod([size for _, size in dims]))
+    for label, size in dims:
+        msg.layout.dim.append(MultiArrayDimension(label=label, size=size, stride=stride))
+        stride //= size
+    return msg
+
+
+def trajectory(rate: float, duration: float, coefficients: Path = EXAMPLE_COEFFICIENTS) -> Trajectory:
+    """Offline simulation of a coefficient file for ``duration`` s, sampled at ``rate`` Hz."""
+    excitation = load_coefficients(coefficients)
+    params = load_parameters(None).replace(**{"task.frequency": excitation.frequency})
+    return simulate(params, excitation, t_end=duration, dt_out=1.0 / rate)
+
+
+def running_cost(traj: Trajectory, amplitude: float, mu: float) -> np.ndarray:
+    """(n, 3) J1, J2, J of the run so far at each sample (trapezoid rule; row 0 from sample 0)."""
+    effort = np.sum(traj.activation ** 2, axis=1)
+    tracking = ((traj.theta - traj.theta_desired) / amplitude) ** 2
+    dt = np.diff(traj.t)
+    out = np.empty((traj.t.size, 3))
+    for col, f in enumerate((effort, tracking)):
+        integral = np.concatenate([[0.0], np.cumsum(0.5 * dt * (f[1:] + f[:-1]))])
+        elapsed = traj.t - traj.t[0]
+        out[:, col] = np.where(elapsed > 0, integral / np.where(elapsed > 0, elapsed, 1.0), f)
+    out[:, 2] = mu * out[:, 0] + (1.0 - mu) * out[:, 1]
+    return out
+
+
+class Traffic(Node):
+    """Publishes one :class:`Trajectory` on the finger_tap topics."""
+
+    def __init__(self, traj: Trajectory, topics: Sequence[str]) -> None:
+        super().__init__("finger_tap_synthetic")
+        self.traj = traj
+        unknown = set(topics) - set(ALL_TOPICS)
+        if unknown:
+            raise ValueError(f"unknown topics {sorted(unknown)}; choose from {ALL_TOPICS}")
+        types = {"joint_states": JointState, "desired_joint_states": JointState, "/clock": Clock,
+                 "muscle_excitation": Float64MultiArray, "muscle_states": Float64MultiArray,
+                 "tracking_cost": Float64MultiArray, "excitation_coefficients": Float64MultiArray}
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pubs = {name: self.create_publisher(types[name], name,
+                                                 latched if name == "excitation_coefficients" else 100)
+                     for name in topics}
+        self.published = dict.fromkeys(topics, 0)
+        params = load_parameters(None)
+        self.cost = running_cost(traj, params.task.amplitude, params.task.effort_weight)
+
+    def wait_matched(self, subscribers: int, timeout: float) -> None:
+        """Block until every publisher has ``subscribers`` matched subscriptions."""
+        deadline = time.monotonic() + timeout
+        while any(p.get_subscription_count() < subscribers for p in self.pubs.values()):
+            if time.monotonic() > deadline:
+                counts = {n: p.get_subscription_count() for n, p in self.pubs.items()}
+                raise TimeoutError(f"subscriptions not matched within {timeout} s: {counts}")
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    def _send(self, name: str, msg: object) -> None:
+        pub = self.pubs.get(name)
+        if pub is not None:
+            pub.publish(msg)
+            self.published[name] += 1
+
+    def publish_row(self, i: int) -> None:
+        """Publish sample ``i`` on every selected topic due at this tick."""
+        tr = self.traj
+        t = stamp(tr.t[i])
+        if "joint_states" in self.pubs:
+            js = JointState(name=["mcp"], position=[float(tr.theta[i])], velocity=[float(tr.omega[i])],
+                            effort=[float(tr.muscle_torque[i])])
+            js.header.stamp = t
+            self._send("joint_states", js)
+        if "desired_joint_states" in self.pubs:
+            dj = JointState(name=["mcp"], position=[float(tr.theta_desired[i])])
+            dj.header.stamp = t
+            self._send("desired_joint_states", dj)
+        self._send("muscle_excitation", layout_array(tr.excitation[i], [("muscle", 2)]))
+        if "muscle_states" in self.pubs:
+            rows = np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
+                                    tr.fiber_velocity[i], tr.tendon_force[i]])
+            self._send("muscle_states", layout_array(rows, [("muscle", 2), ("field", 5)]))
+        if "/clock" in self.pubs:
+            self._send("/clock", Clock(clock=t))
+        if i % COST_EVERY == 0:
+            self._send("tracking_cost", layout_array(self.cost[i], [("cost", 3)]))
+
+    def run(self, rate: float) -> None:
+        """Publish every sample at ``rate`` Hz of wall time (late ticks at once), then wait for acks."""
+        self._send("excitation_coefficients", layout_array(np.arange(32.0), [("coefficients", 32)]))
+        start = time.perf_counter()
+        for i in range(self.traj.t.size):
+            delay = start + i / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            self.publish_row(i)
+        for pub in self.pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=10))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m finger_tap.io.synthetic", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rate", type=float, default=1000.0, help="publish rate, Hz")
+    parser.add_argument("--duration", type=float, default=3.0, help="published simulation time, s")
+    parser.add_argument("--topics", nargs="+", default=list(ALL_TOPICS), help="topics to publish")
+    parser.add_argument("--subscribers", type=int, default=1, help="subscriptions to wait for per topic")
+    parser.add_argument("--match-timeout", type=float, default=60.0, help="s")
+    args = parser.parse_args(argv)
+    traj = trajectory(args.rate, args.duration)
+    rclpy.init()
+    node = Traffic(traj, args.topics)
+    try:
+        node.wait_matched(args.subscribers, args.match_timeout)
+        start = time.perf_counter()
+        node.run(args.rate)
+        wall = time.perf_counter() - start
+        print(json.dumps({"published": node.published, "wall_s": wall, "samples": int(traj.t.size)}), flush=True)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
