@@ -127,8 +127,8 @@ def test_fiber_and_activation_dynamics_match_opensim(base, path, excitation):
     f_max = P.packed()[base + L.F_MAX]
     assert np.abs(ours[:, 0] - ref[:, 0]).max() < 1e-8  # both integrate to about 1e-10
     assert np.abs(ours[:, 1] - ref[:, 1]).max() < 1e-7  # m (0.1 um of a 0.18 m fibre)
-    assert np.abs(ours[:, 2] - ref[:, 2]).max() < 1e-6 * f_max  # N
-    assert np.abs(ours[:, 3] - ref[:, 3]).max() < 1e-6  # m/s
+    assert np.abs(ours[:, 2] - ref[:, 2]).max() < 1e-5 * f_max  # N: 0.1 um of a stiff tendon
+    assert np.abs(ours[:, 3] - ref[:, 3]).max() < 1e-5  # m/s, of fibre speeds up to about 0.3 m/s
     assert np.ptp(ref[:, 3]) > 0.05  # the fibre really moved
 
 
