@@ -15,6 +15,8 @@ from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate, contraction, static_fiber_length
 
 osim = pytest.importorskip("opensim")
+osim.Logger.removeFileSink()  # no opensim.log in the working directory
+osim.Logger.setLevelString("Warn")
 
 P = defaults()
 
