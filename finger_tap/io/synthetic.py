@@ -28,15 +28,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from finger_tap.model import Trajectory, load_coefficients, load_parameters, simulate
+from finger_tap.io.runs import MUSCLE_STATE_FIELDS, running_cost
+from finger_tap.model import Parameters, Trajectory, load_coefficients, load_parameters, simulate
 
 #: Topics at the tick rate (the /clock and cost topics have their own rates below).
 FAST_TOPICS = ("joint_states", "desired_joint_states", "muscle_excitation", "muscle_states", "/clock")
 #: Every topic this publisher can produce.
 ALL_TOPICS = (*FAST_TOPICS, "tracking_cost", "excitation_coefficients")
-#: Row labels of muscle_states' second dimension.
-MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
-MUSCLES = ("flexor", "extensor")
 #: tracking_cost is published every this many ticks.
 COST_EVERY = 100
 EXAMPLE_COEFFICIENTS = Path(__file__).resolve().parents[2] / "config" / "example_coefficients.yaml"
@@ -58,31 +56,18 @@ def layout_array(data: np.ndarray, dims: Sequence[tuple[str, int]]) -> Float64Mu
     return msg
 
 
-def trajectory(rate: float, duration: float, coefficients: Path = EXAMPLE_COEFFICIENTS) -> Trajectory:
-    """Offline simulation of a coefficient file for ``duration`` s, sampled at ``rate`` Hz."""
+def trajectory(rate: float, duration: float,
+               coefficients: Path = EXAMPLE_COEFFICIENTS) -> tuple[Trajectory, Parameters]:
+    """Offline simulation of a coefficient file for ``duration`` s sampled at ``rate`` Hz, and its parameters."""
     excitation = load_coefficients(coefficients)
     params = load_parameters(None).replace(**{"task.frequency": excitation.frequency})
-    return simulate(params, excitation, t_end=duration, dt_out=1.0 / rate)
-
-
-def running_cost(traj: Trajectory, amplitude: float, mu: float) -> np.ndarray:
-    """(n, 3) J1, J2, J of the run so far at each sample (trapezoid rule; row 0 from sample 0)."""
-    effort = np.sum(traj.activation ** 2, axis=1)
-    tracking = ((traj.theta - traj.theta_desired) / amplitude) ** 2
-    dt = np.diff(traj.t)
-    out = np.empty((traj.t.size, 3))
-    for col, f in enumerate((effort, tracking)):
-        integral = np.concatenate([[0.0], np.cumsum(0.5 * dt * (f[1:] + f[:-1]))])
-        elapsed = traj.t - traj.t[0]
-        out[:, col] = np.where(elapsed > 0, integral / np.where(elapsed > 0, elapsed, 1.0), f)
-    out[:, 2] = mu * out[:, 0] + (1.0 - mu) * out[:, 1]
-    return out
+    return simulate(params, excitation, t_end=duration, dt_out=1.0 / rate), params
 
 
 class Traffic(Node):
     """Publishes one :class:`Trajectory` on the finger_tap topics."""
 
-    def __init__(self, traj: Trajectory, topics: Sequence[str]) -> None:
+    def __init__(self, traj: Trajectory, params: Parameters, topics: Sequence[str]) -> None:
         super().__init__("finger_tap_synthetic")
         self.traj = traj
         unknown = set(topics) - set(ALL_TOPICS)
@@ -96,8 +81,7 @@ class Traffic(Node):
                                                  latched if name == "excitation_coefficients" else 100)
                      for name in topics}
         self.published = dict.fromkeys(topics, 0)
-        params = load_parameters(None)
-        self.cost = running_cost(traj, params.task.amplitude, params.task.effort_weight)
+        self.cost = running_cost(traj, params)
 
     def wait_matched(self, subscribers: int, timeout: float) -> None:
         """Block until every publisher has ``subscribers`` matched subscriptions."""
@@ -131,7 +115,7 @@ class Traffic(Node):
         if "muscle_states" in self.pubs:
             rows = np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
                                     tr.fiber_velocity[i], tr.tendon_force[i]])
-            self._send("muscle_states", layout_array(rows, [("muscle", 2), ("field", 5)]))
+            self._send("muscle_states", layout_array(rows, [("muscle", 2), ("field", len(MUSCLE_STATE_FIELDS))]))
         if "/clock" in self.pubs:
             self._send("/clock", Clock(clock=t))
         if i % COST_EVERY == 0:
@@ -158,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--subscribers", type=int, default=1, help="subscriptions to wait for per topic")
     parser.add_argument("--match-timeout", type=float, default=60.0, help="s")
     args = parser.parse_args(argv)
-    traj = trajectory(args.rate, args.duration)
+    traj, params = trajectory(args.rate, args.duration)
     rclpy.init()
-    node = Traffic(traj, args.topics)
+    node = Traffic(traj, params, args.topics)
     try:
         node.wait_matched(args.subscribers, args.match_timeout)
         start = time.perf_counter()

@@ -1,0 +1,133 @@
+"""A finger_tap run as numpy columns, from an offline :class:`Trajectory` or from recorded topics.
+
+:class:`RunData` is what every view logs (``finger_tap.io.rerun_views``), whatever the source:
+an MCAP recording, a live stream of serialized messages, ``simulate``'s or ``study``'s trajectories.
+Times are on the simulation-time axis, s: joint topics use their header stamps; the array topics
+(no header) use their log times, shifted by the median offset between the joint_states log times
+and stamps (zero when the recorder ran with ``use_sim_time``; the wall-clock start otherwise).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from finger_tap.io.mcap_bag import TopicMessages
+from finger_tap.model import Parameters, Trajectory
+
+#: muscle_states is muscle (flexor, extensor) x field, row-major (issue 4).
+MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
+
+
+def _samples() -> np.ndarray:
+    return np.empty(0)
+
+
+def _pairs() -> np.ndarray:
+    return np.empty((0, 2))
+
+
+def _triples() -> np.ndarray:
+    return np.empty((0, 3))
+
+
+@dataclass(frozen=True, eq=False)
+class RunData:
+    """Columns of one run (or of one live batch). Per-muscle arrays: columns flexor, extensor."""
+
+    t: np.ndarray = field(default_factory=_samples)  #: s, joint samples
+    theta: np.ndarray = field(default_factory=_samples)  #: rad
+    t_desired: np.ndarray = field(default_factory=_samples)  #: s
+    theta_desired: np.ndarray = field(default_factory=_samples)  #: rad
+    t_muscle: np.ndarray = field(default_factory=_samples)  #: s
+    excitation: np.ndarray = field(default_factory=_pairs)  #: u, (n, 2)
+    activation: np.ndarray = field(default_factory=_pairs)  #: a, (n, 2)
+    fiber_velocity: np.ndarray = field(default_factory=_pairs)  #: m/s, (n, 2)
+    tendon_force: np.ndarray = field(default_factory=_pairs)  #: N, (n, 2)
+    t_cost: np.ndarray = field(default_factory=_samples)  #: s
+    cost: np.ndarray = field(default_factory=_triples)  #: J1, J2, J, (n, 3)
+    clock_offset: float = 0.0  #: s subtracted from log times to reach simulation time
+
+    def activation_at(self, t: np.ndarray) -> np.ndarray:
+        """(len(t), 2) activations interpolated at times t (s); zeros without muscle samples."""
+        if self.t_muscle.size == 0:
+            return np.zeros((np.size(t), 2))
+        return np.column_stack([np.interp(t, self.t_muscle, self.activation[:, k]) for k in range(2)])
+
+
+def running_cost(traj: Trajectory, params: Parameters) -> np.ndarray:
+    """(n, 3) J1, J2, J of the run so far at each sample of ``traj`` (trapezoid rule, MODEL.md s. 6).
+
+    At the last sample of a whole-cycle run this is the trajectory's own (J1, J2, J).
+    """
+    effort = np.sum(traj.activation ** 2, axis=1)
+    tracking = ((traj.theta - traj.theta_desired) / params.task.amplitude) ** 2
+    elapsed = traj.t - traj.t[0]
+    out = np.empty((traj.t.size, 3))
+    for col, f in enumerate((effort, tracking)):
+        integral = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(traj.t) * (f[1:] + f[:-1]))])
+        out[:, col] = np.divide(integral, elapsed, out=f.astype(float).copy(), where=elapsed > 0)
+    mu = params.task.effort_weight
+    out[:, 2] = mu * out[:, 0] + (1.0 - mu) * out[:, 1]
+    return out
+
+
+def run_from_trajectory(traj: Trajectory, params: Parameters) -> RunData:
+    """The views of an offline simulation; the cost is the running cost (:func:`running_cost`)."""
+    return RunData(
+        t=traj.t, theta=traj.theta, t_desired=traj.t, theta_desired=traj.theta_desired,
+        t_muscle=traj.t, excitation=traj.excitation, activation=traj.activation,
+        fiber_velocity=traj.fiber_velocity, tendon_force=traj.tendon_force,
+        t_cost=traj.t, cost=running_cost(traj, params),
+    )
+
+
+def _find(topics: Mapping[str, TopicMessages], name: str) -> TopicMessages | None:
+    """The topic called ``name`` in any namespace (exact '/name' first)."""
+    for key in (f"/{name}", *sorted(topics)):
+        topic = topics.get(key)
+        if topic is not None and (key == f"/{name}" or key.endswith(f"/{name}")) and len(topic):
+            return topic
+    return None
+
+
+def _stamped(topic: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(header stamp s, log time s, position[0] rad) of a JointState topic."""
+    c = topic.columns(["header.stamp.sec", "header.stamp.nanosec", "position[0]"])
+    stamps = c["header.stamp.sec"] + 1e-9 * c["header.stamp.nanosec"]
+    return stamps, topic.log_time_array() * 1e-9, c["position[0]"]
+
+
+def run_from_topics(topics: Mapping[str, TopicMessages], clock_offset: float | None = None) -> RunData:
+    """The views of recorded (or live-buffered) finger_tap topics.
+
+    ``clock_offset`` (s) maps log times to simulation time; None estimates it from joint_states.
+    Missing topics give empty columns.
+    """
+    fields: dict[str, np.ndarray] = {}
+    joints = _find(topics, "joint_states")
+    if joints is not None:
+        stamps, logged, fields["theta"] = _stamped(joints)
+        fields["t"] = stamps
+        if clock_offset is None:
+            clock_offset = float(np.median(logged - stamps))
+    clock_offset = 0.0 if clock_offset is None else clock_offset
+    desired = _find(topics, "desired_joint_states")
+    if desired is not None:
+        fields["t_desired"], _, fields["theta_desired"] = _stamped(desired)
+    muscles = _find(topics, "muscle_states")
+    if muscles is not None:
+        c = muscles.columns([f"data[{k}]" for k in range(2 * len(MUSCLE_STATE_FIELDS))])
+        table = np.column_stack(list(c.values())).reshape(-1, 2, len(MUSCLE_STATE_FIELDS))
+        fields["t_muscle"] = muscles.log_time_array() * 1e-9 - clock_offset
+        for k, name in enumerate(MUSCLE_STATE_FIELDS):
+            if name != "fiber_length":
+                fields[name] = table[:, :, k]
+    cost = _find(topics, "tracking_cost")
+    if cost is not None:
+        c = cost.columns(["data[0]", "data[1]", "data[2]"])
+        fields["t_cost"] = cost.log_time_array() * 1e-9 - clock_offset
+        fields["cost"] = np.column_stack(list(c.values()))
+    return RunData(clock_offset=clock_offset, **fields)
