@@ -26,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="initial angular velocity, rad/s (default: theta_d'(0) = 2 pi f A)")
     p.add_argument("--dt-out", type=float, metavar="S", help="output spacing, s (default: every integrator step)")
     p.add_argument("--out", required=True, metavar="traj.csv", help="trajectory CSV to write")
+    p.add_argument("--rrd", metavar="FILE.rrd", help="also write the run's Rerun views (as finger-tap replay)")
     p.set_defaults(func=run)
 
 
@@ -52,4 +53,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"J  = {trajectory.cost:.6g}  (mu = {params.task.effort_weight:g})")
     print(f"wall time: {wall * 1e3:.2f} ms for {trajectory.t[-1]:.4g} s simulated; "
           f"{trajectory.t.size} samples -> {out}")
+    if args.rrd:
+        from finger_tap.io.rerun_views import save_rrd
+        from finger_tap.io.runs import run_from_trajectory
+
+        print(f"Rerun views -> {save_rrd(run_from_trajectory(trajectory, params), args.rrd)}")
     return 0
