@@ -51,3 +51,10 @@ def repair(linear: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
     linear[..., 1:] *= scale[..., None]
     linear[..., 0] = 2.0 * (new_lo + (mean - lo) * scale)
     return linear
+
+
+def constraint_matrix(order: int, factor: int = 1) -> np.ndarray:
+    """(2 M, 2 (2K + 1)) matrix G with u = G x for both muscles on the period grid (block diagonal)."""
+    basis = period_grid(order, factor)
+    zero = np.zeros_like(basis)
+    return np.block([[basis, zero], [zero, basis]])

@@ -82,12 +82,12 @@ def _activation(p, base, f_t, l_ce, v_ce):
     for i in range(f_t.size):
         l_norm = l_ce[i] / l_opt
         f_l = active_force_length(l_norm, p[L.GAMMA])
-        f_ce = f_t[i] - passive_force_length(l_norm, p[L.K_PE], p[L.EPS0M], p[L.PE_DENOM])
+        f_ce = f_t[i] - passive_force_length(l_norm, p[L.K_PE], p[L.EPS0M], p[L.PE_DENOM])[0]
         target = v_ce[i] / (p[L.V_MAX] * l_opt)
         lo, hi = p[L.A_MIN], 1.0
         for _ in range(50):
             mid = 0.5 * (lo + hi)
-            if fiber_velocity(mid, f_l, f_ce, p[L.AF], p[L.FLEN]) > target:
+            if fiber_velocity(mid, f_l, f_ce, p[L.AF], p[L.FLEN])[0] > target:
                 lo = mid
             else:
                 hi = mid

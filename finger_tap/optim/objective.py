@@ -1,10 +1,16 @@
-"""The optimal-control objective J(c) over the 30 linear-form coefficients, with batched gradients.
+"""The optimal-control objective J(c) over the 30 linear-form coefficients, as a sum of squares.
 
 x is the flat vector of linear-form coefficients, flexor then extensor
-(``[A0, alpha_1..alpha_K, beta_1..beta_K]`` each); J = mu J1 + (1 - mu) J2
-(dimensionless, MODEL.md section 6). Every evaluation goes through
-:class:`~finger_tap.model.BatchSimulator`, so a gradient by finite differences is
-one compiled, parallel batch of 2K + 2 (forward) or 4K + 3 (central) simulations.
+(``[A0, alpha_1..alpha_K, beta_1..beta_K]`` each). J = mu J1 + (1 - mu) J2
+(dimensionless, MODEL.md section 6) is, with the simulator's trapezoid rule, exactly
+the sum of squares of the residual vector
+
+    r = [sqrt(mu w) a_f, sqrt(mu w) a_e, sqrt((1 - mu) w) (theta - theta_d) / A],
+
+w the trapezoid weights over N tau_d. Costs come from the compiled
+:class:`~finger_tap.model.BatchSimulator`; residuals from the same compiled RK4
+integrator, all members of a batch in parallel, so a finite-difference Jacobian or
+gradient is one batch of 2K + 2 (forward) or 4K + 3 (central) simulations.
 """
 
 from __future__ import annotations
@@ -12,19 +18,33 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from numba import njit, prange
 
 from finger_tap.model import BatchSimulator, Parameters
+from finger_tap.model.simulation import _initial_state, _integrate
 
-#: Finite-difference step on the coefficients (u is O(1), J is smooth at the fixed RK4 step).
+#: Finite-difference step on the coefficients (u is O(1); J is smooth at the fixed RK4 step).
 FD_STEP = 1e-6
 
 
-class Cancelled(Exception):  # noqa: N818 (the contract's name)
+class Cancelled(Exception):  # noqa: N818 (the name is the public contract)
     """The caller set the cancel event; the solve stopped between two objective batches."""
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _batch_states(p, u, h, theta_d, amplitude, omega0):
+    """(B, n + 1, 6) states on the step grid for B excitation grids u (B, 2n + 1, 2), in parallel."""
+    b = u.shape[0]
+    n = (u.shape[1] - 1) // 2
+    out = np.empty((b, n + 1, 6))
+    for i in prange(b):
+        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], 0.0, omega0)
+        _integrate(p, u[i], h, x0, theta_d, amplitude, out[i], 1)
+    return out
+
+
 class Objective:
-    """J, J1, J2 and dJ/dx of one task, counting simulations and honouring a cancel event."""
+    """J, J1, J2, residuals and derivatives of one task; counts simulations, honours a cancel event."""
 
     def __init__(self, params: Parameters, cancel: threading.Event | None = None):
         self.params = params
@@ -33,13 +53,23 @@ class Objective:
         self.size = 2 * self.n_coefficients
         self.cancel = cancel
         self.simulations = 0
+        grid = self.simulator.grid
+        weights = np.full(grid.n_steps + 1, grid.step / grid.t_end)
+        weights[[0, -1]] *= 0.5
+        mu = params.task.effort_weight
+        self._effort_weight = np.sqrt(mu * weights)
+        self._tracking_weight = np.sqrt((1.0 - mu) * weights) / params.task.amplitude
 
-    def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(J1, J2, J) arrays of a batch x (B, 30)."""
+    def _count(self, x: np.ndarray) -> np.ndarray:
         if self.cancel is not None and self.cancel.is_set():
             raise Cancelled("optimization cancelled")
         x = np.asarray(x, dtype=float).reshape(-1, self.size)
         self.simulations += x.shape[0]
+        return x
+
+    def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(J1, J2, J) arrays of a batch x (B, 30)."""
+        x = self._count(x)
         return self.simulator.costs(x.reshape(-1, 2, self.n_coefficients))
 
     def costs(self, x: np.ndarray) -> np.ndarray:
@@ -50,8 +80,27 @@ class Objective:
         """J of one coefficient vector (30,)."""
         return float(self.costs(x)[0])
 
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        """(B, 3 (n + 1)) residual vectors of a batch x (B, 30); J = sum of squares of each row."""
+        x = self._count(x)
+        sim = self.simulator
+        u = np.ascontiguousarray(np.einsum("sk,bmk->bsm", sim.basis, x.reshape(-1, 2, self.n_coefficients)))
+        states = _batch_states(sim._p, u, sim.grid.step, sim.theta_d, self.params.task.amplitude, sim.omega0)
+        return np.concatenate([
+            states[:, :, 2] * self._effort_weight,
+            states[:, :, 3] * self._effort_weight,
+            (states[:, :, 0] - sim.theta_d) * self._tracking_weight,
+        ], axis=1)
+
+    def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals r(x) (m,) and their central-difference Jacobian (m, 30), in one batch."""
+        x = np.asarray(x, dtype=float).ravel()
+        eye = FD_STEP * np.eye(self.size)
+        r = self.residuals(np.vstack([x, x + eye, x - eye]))
+        return r[0], (r[1 : self.size + 1] - r[self.size + 1 :]).T / (2.0 * FD_STEP)
+
     def cost_and_gradient(self, x: np.ndarray, central: bool = False) -> tuple[float, np.ndarray]:
-        """J(x) and dJ/dx by forward (or central) differences, in one batch."""
+        """J(x) and dJ/dx by forward (or central) differences of J, in one batch."""
         x = np.asarray(x, dtype=float).ravel()
         eye = FD_STEP * np.eye(self.size)
         if central:
@@ -59,3 +108,4 @@ class Objective:
             return float(j[0]), (j[1 : self.size + 1] - j[self.size + 1 :]) / (2.0 * FD_STEP)
         j = self.costs(np.vstack([x, x + eye]))
         return float(j[0]), (j[1:] - j[0]) / FD_STEP
+

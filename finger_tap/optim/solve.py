@@ -1,0 +1,140 @@
+"""``optimize``: the fastest-tapping optimal control of one task, global search then SQP, multi-start.
+
+Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
+
+1. candidates: the inverse-dynamics feed-forward guess and, if given, the caller's
+   initial excitation (continuation from a neighbouring frequency), both repaired
+   onto 0 <= u <= 1;
+2. global stage: CMA-ES on the offset, gain and delay of each muscle's waveform of
+   the better candidate (:mod:`finger_tap.optim.global_search`);
+3. local stage: scaled SLSQP (:mod:`finger_tap.optim.local`) from the ``starts``
+   best distinct points found;
+4. the best optimum is repaired exactly onto the bound on the 10x finer check grid
+   and re-simulated; the spread of J over the starts says how reproducible it is.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from finger_tap.model import Excitation, Parameters
+from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
+from finger_tap.optim.global_search import cma_search
+from finger_tap.optim.guess import feedforward_guess
+from finger_tap.optim.local import refine
+from finger_tap.optim.objective import Objective
+
+#: Two starts closer than this (Euclidean, in coefficients) count as one.
+DISTINCT = 1e-3
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """Budget and reproducibility of one solve; the defaults meet docs/OPTIMIZATION.md's speed targets."""
+
+    seed: int = 0  #: seeds CMA-ES; same seed and inputs give the same result
+    starts: int = 2  #: local solves, from the best distinct points of the global stage
+    global_evaluations: int = 420  #: CMA-ES budget, simulations
+    sqp_iterations: int = 30  #: SLSQP iterations per round
+    sqp_rounds: int = 3  #: rescaled SLSQP rounds per start at most
+    tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the start
+
+    @classmethod
+    def quick(cls) -> SolveSettings:
+        """A small budget for CI and smoke runs (one start, short global stage)."""
+        return cls(starts=1, global_evaluations=140, sqp_iterations=25, sqp_rounds=2)
+
+    def scaled(self, factor: int) -> SolveSettings:
+        """The same settings with ``factor`` times the search budget (global stage, rounds and starts)."""
+        return replace(self, global_evaluations=self.global_evaluations * factor,
+                       sqp_rounds=self.sqp_rounds * factor, starts=self.starts * factor, tolerance=0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """The optimum of one task and how it was found."""
+
+    excitation: Excitation  #: paper form, frequency and amplitude set
+    J: float  #: mu J1 + (1 - mu) J2
+    J1: float  #: effort, mean of a_f^2 + a_e^2
+    J2: float  #: tracking, mean of ((theta - theta_d) / A)^2
+    starts: int  #: local solves run
+    J_spread: float  #: max - min of J over the starts (0 for one start)
+    constraint_violation: float  #: max excursion of u outside [0, 1] on the 10x finer grid
+    solve_seconds: float  #: wall time, s
+    simulations: int = 0  #: forward simulations used
+    start_costs: tuple[float, ...] = field(default=())  #: J reached from each start
+
+    def metrics(self) -> dict[str, float | int]:
+        """Plain numbers for YAML/JSON."""
+        return {
+            "J": float(self.J), "J1": float(self.J1), "J2": float(self.J2), "starts": int(self.starts),
+            "J_spread": float(self.J_spread),
+            "J_spread_relative": float(self.J_spread / self.J) if self.J > 0 else 0.0,
+            "constraint_violation": float(self.constraint_violation),
+            "solve_seconds": float(self.solve_seconds), "simulations": int(self.simulations),
+        }
+
+
+def optimize(params: Parameters, *, settings: SolveSettings | None = None, initial: Excitation | None = None,
+             progress: Callable[[str], None] | None = None, cancel: threading.Event | None = None) -> Solution:
+    """Optimal excitations for ``params.task``; raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
+
+    ``initial`` (any frequency; its coefficients are reused as a shape over one period)
+    joins the candidates. ``progress`` receives one-line messages.
+    """
+    settings = settings or SolveSettings()
+    start_time = time.perf_counter()
+    task = params.task
+    order = task.fourier_order
+    objective = Objective(params, cancel)
+    constraints = constraint_matrix(order)
+    check = constraint_matrix(order, FINE_FACTOR)
+
+    def say(message: str) -> None:
+        if progress is not None:
+            progress(f"{task.frequency:g} Hz: {message}")
+
+    pool = [feedforward_guess(params).linear.ravel()]
+    if initial is not None:
+        if initial.order != order:
+            from finger_tap.errors import InputError
+
+            raise InputError(f"initial excitation has order {initial.order}, task.fourier_order is {order}")
+        pool.append(repair(initial.linear, order).ravel())
+    costs = objective.costs(np.array(pool))
+    origin = pool[int(np.argmin(costs))]
+    say(f"initial guess J = {costs.min():.6g}")
+    found = cma_search(objective, origin, evaluations=settings.global_evaluations, seed=settings.seed, report=say)
+    say(f"global stage J = {found[0][0]:.6g}")
+    ranked = sorted(found + list(zip(costs.tolist(), pool, strict=True)), key=lambda item: item[0])
+    starts: list[np.ndarray] = []
+    for _, x in ranked:
+        if all(np.linalg.norm(x - s) > DISTINCT for s in starts):
+            starts.append(x)
+        if len(starts) == settings.starts:
+            break
+    results = []
+    for k, x in enumerate(starts):
+        result = refine(objective, x, constraints, check, iterations=settings.sqp_iterations,
+                        rounds=settings.sqp_rounds, tolerance=settings.tolerance,
+                        report=lambda m, k=k: say(f"start {k + 1}/{len(starts)}: {m}"))
+        results.append(result)
+    best = min(results, key=lambda r: r.J)
+    x = repair(best.x.reshape(2, -1), order)
+    J1, J2, J = (float(v[0]) for v in objective.terms(x.ravel()))
+    start_costs = tuple(r.J for r in results)
+    solution = Solution(
+        excitation=Excitation.from_linear(task.frequency, x, task.amplitude),
+        J=J, J1=J1, J2=J2, starts=len(results), J_spread=max(start_costs) - min(start_costs),
+        constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)),
+        solve_seconds=time.perf_counter() - start_time, simulations=objective.simulations,
+        start_costs=start_costs,
+    )
+    say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(results)} starts in {solution.solve_seconds:.1f} s")
+    return solution
