@@ -4,15 +4,11 @@ Each round rescales at the current point (:mod:`finger_tap.optim.scaling`) and r
 SLSQP with central-difference gradients (one batch of 61 simulations each; forward
 differences were measured 30 % wrong near the optimum, the curvature being about
 1e5 along the stiffest direction) and the bound 0 <= u <= 1 as linear inequalities
-on the period grid. Rounds stop when one improves J by less than ``tolerance``
-(relative) or after ``rounds``: a fresh scaling restarts the quasi-Newton matrix
-from a good approximation instead of letting BFGS learn ten decades of curvature.
+on the period grid. A fresh scaling each round restarts the quasi-Newton matrix from a good
+approximation instead of letting BFGS learn ten decades of curvature.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
@@ -24,45 +20,55 @@ from finger_tap.optim.scaling import gauss_newton_scaling
 VIOLATION = 1e-9
 
 
-@dataclass(frozen=True)
-class LocalResult:
-    """Outcome of one local solve."""
+class LocalSearch:
+    """One start of the local stage, advanced a round at a time (so starts can be raced).
 
-    x: np.ndarray  #: linear-form coefficients (30,)
-    J: float  #: objective at x
-    iterations: int  #: SLSQP iterations over all rounds
-
-
-def refine(objective: Objective, x0: np.ndarray, constraints: np.ndarray, check: np.ndarray, *, iterations: int,
-           rounds: int, tolerance: float, report: Callable[[str], None] | None = None) -> LocalResult:
-    """Minimize J from x0, feasible on ``constraints`` (the (M, 30) matrix G with u = G x on the grid).
-
-    ``check`` is the same on the fine grid: fine samples the optimum violates join the
-    constraints (an exchange method) and earn one more round (two at most), so the
-    optimum needs almost no repair afterwards.
+    ``constraints`` is the (M, 30) matrix G with u = G x on the period grid, ``check``
+    the same on the fine grid: fine samples the iterate violates join the constraints
+    (an exchange method) and earn one more round (two at most), so the optimum needs
+    almost no repair afterwards. The search is ``done`` when a round gains less than
+    ``tolerance`` (relative) on a feasible iterate, or after ``rounds`` rounds.
     """
-    x = np.asarray(x0, dtype=float).copy()
-    J = objective.cost(x)
-    total, k, extra = 0, 0, 0
-    violated = np.zeros(check.shape[0], dtype=bool)
-    while k < rounds + extra:
-        k += 1
-        candidate, nit = _slsqp_round(objective, x, constraints, iterations)
-        total += nit
-        J_new = objective.cost(candidate)
-        gain = (J - J_new) / J if J > 0 else 0.0
-        if gain > 0 or violated.any():  # after new constraints, feasibility comes first
-            x, J = candidate, J_new
-        if report is not None:
-            report(f"SQP round {k}: J = {J:.6g} after {nit} iterations")
-        u = check @ x
+
+    def __init__(self, objective: Objective, x0: np.ndarray, constraints: np.ndarray, check: np.ndarray, *,
+                 iterations: int, rounds: int, tolerance: float):
+        self.objective = objective
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.J = objective.cost(self.x)
+        self.constraints = constraints
+        self.check = check
+        self.iterations = iterations
+        self.rounds = rounds
+        self.tolerance = tolerance
+        self.done = False
+        self.rounds_run = 0
+        self.sqp_iterations = 0
+        self._extra = 0
+        self._violated = False
+
+    def round(self) -> str:
+        """Run one SLSQP round; returns a one-line summary."""
+        candidate, nit = _slsqp_round(self.objective, self.x, self.constraints, self.iterations)
+        self.rounds_run += 1
+        self.sqp_iterations += nit
+        J_new = self.objective.cost(candidate)
+        gain = (self.J - J_new) / self.J if self.J > 0 else 0.0
+        if gain > 0 or self._violated:  # after new constraints, feasibility comes first
+            self.x, self.J = candidate, J_new
+        u = self.check @ self.x
         violated = (u < -VIOLATION) | (u > 1.0 + VIOLATION)
-        constraints = np.vstack([constraints, check[violated]])
-        if violated.any() and k == rounds + extra and extra < 2:
-            extra += 1
-        elif gain < tolerance and not violated.any():
-            break
-    return LocalResult(x, J, total)
+        self._violated = bool(violated.any())
+        self.constraints = np.vstack([self.constraints, self.check[violated]])
+        last = self.rounds_run >= self.rounds + self._extra
+        if self._violated and last and self._extra < 2:
+            self._extra += 1
+        elif last or (gain < self.tolerance and not self._violated):
+            self.done = True
+        return f"SQP round {self.rounds_run}: J = {self.J:.6g} after {nit} iterations"
+
+    def stop(self) -> None:
+        """Drop this start (raced out)."""
+        self.done = True
 
 
 def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, iterations: int):

@@ -8,7 +8,8 @@ Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
 2. global stage: CMA-ES on the offset, gain and delay of each muscle's waveform of
    the better candidate (:mod:`finger_tap.optim.global_search`);
 3. local stage: scaled SLSQP (:mod:`finger_tap.optim.local`) from the ``starts``
-   best distinct points found;
+   best distinct points found, raced round by round (a start far behind the leader
+   is dropped);
 4. the best optimum is repaired exactly onto the bound on the 10x finer check grid
    and re-simulated; the spread of J over the starts says how reproducible it is.
 """
@@ -26,7 +27,7 @@ from finger_tap.model import Excitation, Parameters
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
 from finger_tap.optim.global_search import cma_search
 from finger_tap.optim.guess import feedforward_guess
-from finger_tap.optim.local import refine
+from finger_tap.optim.local import LocalSearch
 from finger_tap.optim.objective import Objective
 
 #: Two starts closer than this (Euclidean, in coefficients) count as one.
@@ -41,13 +42,14 @@ class SolveSettings:
     starts: int = 2  #: local solves, from the best distinct points of the global stage
     global_evaluations: int = 420  #: CMA-ES budget, simulations
     sqp_iterations: int = 30  #: SLSQP iterations per round
-    sqp_rounds: int = 3  #: rescaled SLSQP rounds per start at most
+    sqp_rounds: int = 6  #: rescaled SLSQP rounds per start at most
     tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the start
+    race_margin: float = 0.5  #: a start whose J exceeds the leader's by this fraction after a round is dropped
 
     @classmethod
     def quick(cls) -> SolveSettings:
         """A small budget for CI and smoke runs (one start, short global stage)."""
-        return cls(starts=1, global_evaluations=140, sqp_iterations=25, sqp_rounds=2)
+        return cls(starts=1, global_evaluations=140, sqp_iterations=25, sqp_rounds=3)
 
     def scaled(self, factor: int) -> SolveSettings:
         """The same settings with ``factor`` times the search budget (global stage, rounds and starts)."""
@@ -119,22 +121,27 @@ def optimize(params: Parameters, *, settings: SolveSettings | None = None, initi
             starts.append(x)
         if len(starts) == settings.starts:
             break
-    results = []
-    for k, x in enumerate(starts):
-        result = refine(objective, x, constraints, check, iterations=settings.sqp_iterations,
-                        rounds=settings.sqp_rounds, tolerance=settings.tolerance,
-                        report=lambda m, k=k: say(f"start {k + 1}/{len(starts)}: {m}"))
-        results.append(result)
-    best = min(results, key=lambda r: r.J)
+    searches = [LocalSearch(objective, x, constraints, check, iterations=settings.sqp_iterations,
+                            rounds=settings.sqp_rounds, tolerance=settings.tolerance) for x in starts]
+    while not all(s.done for s in searches):
+        for k, search in enumerate(searches):
+            if not search.done:
+                say(f"start {k + 1}/{len(searches)}: {search.round()}")
+        leader = min(s.J for s in searches)
+        for k, search in enumerate(searches):
+            if not search.done and search.J > (1.0 + settings.race_margin) * leader:
+                search.stop()
+                say(f"start {k + 1}/{len(searches)}: raced out at J = {search.J:.6g}")
+    best = min(searches, key=lambda s: s.J)
     x = repair(best.x.reshape(2, -1), order)
     J1, J2, J = (float(v[0]) for v in objective.terms(x.ravel()))
-    start_costs = tuple(r.J for r in results)
+    start_costs = tuple(s.J for s in searches)
     solution = Solution(
         excitation=Excitation.from_linear(task.frequency, x, task.amplitude),
-        J=J, J1=J1, J2=J2, starts=len(results), J_spread=max(start_costs) - min(start_costs),
+        J=J, J1=J1, J2=J2, starts=len(searches), J_spread=max(start_costs) - min(start_costs),
         constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)),
         solve_seconds=time.perf_counter() - start_time, simulations=objective.simulations,
         start_costs=start_costs,
     )
-    say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(results)} starts in {solution.solve_seconds:.1f} s")
+    say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(searches)} starts in {solution.solve_seconds:.1f} s")
     return solution
