@@ -1,0 +1,181 @@
+"""The paper's study: which cases, solved in which order, written incrementally to study.json.
+
+Groups (MODEL.md section 8, issue 3): the frequency ``sweep``; ``mass_50`` (finger
+mass and inertia halved, 2 Hz); ``small_amplitude`` (25 % of the amplitude, swept to
+at least 10 Hz so the limit shows); ``specific_tension`` (F_max for 35, 50 and 70
+N/cm^2 at 6 and 7 Hz; 50 is the sweep's own case). Each solve starts, besides the
+feed-forward guess, from its neighbour's optimum (continuation). Every finished case
+is written at once (atomically), so an interrupted study keeps its work and a rerun
+with the same plan resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from finger_tap.model import Parameters
+from finger_tap.optim.case_metrics import case_record, record_excitation
+from finger_tap.optim.solve import SolveSettings, optimize
+
+GROUPS = ("sweep", "mass_50", "small_amplitude", "specific_tension")
+#: Reference specific tension of the paper's F_max, N/cm^2.
+REFERENCE_TENSION = 50.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One optimization of the study."""
+
+    group: str
+    frequency: float  #: Hz
+    amplitude: float  #: rad
+    mass_scale: float = 1.0
+    specific_tension: float = REFERENCE_TENSION  #: N/cm^2
+
+    def matches(self, record: dict[str, Any]) -> bool:
+        """Whether a study.json entry is this case's result."""
+        return all(math.isclose(record[k], getattr(self, k), rel_tol=1e-9)
+                   for k in ("frequency", "amplitude", "mass_scale", "specific_tension"))
+
+    def label(self) -> str:
+        """Human-readable name for progress lines."""
+        extra = ""
+        if self.mass_scale != 1.0:
+            extra = f", mass x{self.mass_scale:g}"
+        if self.specific_tension != REFERENCE_TENSION:
+            extra = f", {self.specific_tension:g} N/cm^2"
+        return f"{self.group} {self.frequency:g} Hz, A = {self.amplitude:.4g} rad{extra}"
+
+    def parameters(self, base: Parameters) -> Parameters:
+        """``base`` with this case's task and scalings applied."""
+        p = base.replace(**{"task.frequency": self.frequency, "task.amplitude": self.amplitude})
+        if self.mass_scale != 1.0:
+            p = p.with_mass_scale(self.mass_scale)
+        if self.specific_tension != REFERENCE_TENSION:
+            p = p.with_specific_tension(self.specific_tension, REFERENCE_TENSION)
+        return p
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """The cases and budgets of one study run."""
+
+    frequencies: tuple[float, ...]  #: Hz, the sweep
+    small_amplitude_frequencies: tuple[float, ...]  #: Hz
+    tension_frequencies: tuple[float, ...]  #: Hz
+    tensions: tuple[float, ...]  #: N/cm^2
+    amplitude: float  #: rad
+    small_amplitude_fraction: float
+    quick: bool
+    settings: SolveSettings
+
+    @classmethod
+    def make(cls, base: Parameters, *, quick: bool = False, max_frequency: float = 7.5, seed: int = 0) -> StudyPlan:
+        """The paper's plan (2 Hz to ``max_frequency`` in 0.5 Hz steps), or a small one with ``quick``."""
+        from finger_tap.errors import InputError
+
+        if not (math.isfinite(max_frequency) and 2.0 <= max_frequency <= 20.0):
+            raise InputError(f"--max-frequency must be in [2, 20] Hz, got {max_frequency!r}")
+        settings = dataclasses.replace(SolveSettings.quick() if quick else SolveSettings(), seed=seed)
+        if quick:
+            sweep = tuple(f for f in (2.0, 4.0, 6.0, 7.0) if f <= max_frequency)
+            return cls(sweep, (4.0, 7.0), (6.0,), (35.0, 50.0, 70.0), base.task.amplitude, 0.25, True, settings)
+        sweep = tuple(float(f) for f in np.arange(2.0, max_frequency + 1e-9, 0.5))
+        small = tuple(float(f) for f in np.arange(2.0, max(max_frequency, 10.0) + 1e-9, 0.5))
+        tension = tuple(f for f in (6.0, 7.0) if f <= max_frequency)
+        return cls(sweep, small, tension, (35.0, 50.0, 70.0), base.task.amplitude, 0.25, False, settings)
+
+    def cases(self) -> list[Case]:
+        """Every case to solve, in solving order (continuation runs along each list)."""
+        small = self.amplitude * self.small_amplitude_fraction
+        return [
+            *(Case("sweep", f, self.amplitude) for f in self.frequencies),
+            Case("mass_50", 2.0, self.amplitude, mass_scale=0.5),
+            *(Case("small_amplitude", f, small) for f in self.small_amplitude_frequencies),
+            *(Case("specific_tension", f, self.amplitude, specific_tension=s)
+              for f in self.tension_frequencies for s in self.tensions),
+        ]
+
+    def describe(self) -> dict[str, Any]:
+        """The plan as stored in study.json (a rerun resumes only an identical plan)."""
+        return {
+            "frequencies": list(self.frequencies),
+            "small_amplitude_frequencies": list(self.small_amplitude_frequencies),
+            "tension_frequencies": list(self.tension_frequencies), "tensions": list(self.tensions),
+            "amplitude": self.amplitude, "small_amplitude_fraction": self.small_amplitude_fraction,
+            "quick": self.quick, "seed": self.settings.seed,
+        }
+
+
+def write_json(path: Path, document: dict[str, Any]) -> None:
+    """Write atomically (temporary file, then rename), so an interruption never leaves half a file."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(document, indent=1))
+    os.replace(tmp, path)
+
+
+def load_results(path: Path, plan: StudyPlan) -> dict[str, Any]:
+    """The document to continue: the file's if its plan is this plan, else a fresh one."""
+    if path.is_file():
+        try:
+            document = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            document = {}
+        if document.get("plan") == plan.describe():
+            return document
+    return {"plan": plan.describe(), **{g: [] for g in GROUPS}}
+
+
+def _neighbour(document: dict[str, Any], case: Case) -> dict[str, Any] | None:
+    """The finished record to continue from: the previous frequency of a sweep, else the sweep's at this one."""
+    if case.group in ("sweep", "small_amplitude"):
+        below = [r for r in document[case.group] if r["frequency"] < case.frequency]
+        return below[-1] if below else None
+    matches = [r for r in document["sweep"] if math.isclose(r["frequency"], case.frequency)]
+    return matches[0] if matches else None
+
+
+def run_cases(base: Parameters, plan: StudyPlan, path: Path, say: Callable[[str], None]) -> dict[str, Any]:
+    """Solve every case not yet in ``path`` (study.json), writing after each; returns the document."""
+    document = load_results(path, plan)
+    cases = plan.cases()
+    todo = [c for c in cases if not any(c.matches(r) for r in document[c.group])]
+    if len(todo) < len(cases):
+        say(f"resuming {path}: {len(cases) - len(todo)} of {len(cases)} cases already done")
+    spent: list[float] = []
+    for k, case in enumerate(todo):
+        done = len(cases) - len(todo) + k
+        eta = f", about {_duration(np.mean(spent) * (len(todo) - k))} left" if spent else ""
+        say(f"[{done + 1}/{len(cases)}] {case.label()}{eta}")
+        tic = time.perf_counter()
+        if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION:
+            record = next(dict(r, specific_tension=REFERENCE_TENSION) for r in document["sweep"]
+                          if math.isclose(r["frequency"], case.frequency))
+        else:
+            params = case.parameters(base)
+            previous = _neighbour(document, case)
+            initial = record_excitation(previous) if previous is not None else None
+            solution = optimize(params, settings=plan.settings, initial=initial)
+            record = case_record(params, solution, mass_scale=case.mass_scale,
+                                 specific_tension=case.specific_tension)
+        document[case.group].append(record)
+        document[case.group].sort(key=lambda r: (r["frequency"], r["specific_tension"]))
+        write_json(path, document)
+        spent.append(time.perf_counter() - tic)
+        say(f"    J = {record['J']:.4g}, rms error {record['rms_error_deg']:.2f} deg, "
+            f"max u_ext {record['max_u_extensor']:.3f}, {record['solve_seconds']:.1f} s")
+    return document
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
