@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import yaml
 from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
 from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
@@ -395,7 +396,7 @@ class TopicMessages:
             else:
                 return None
         sentinel = encode(probe)
-        if len(sentinel) != size:
+        if len(sentinel) > size:  # the middleware may append alignment padding; the prefix is what counts
             return None
         offsets: dict[str, int] = {}
         for path in paths:
@@ -438,6 +439,18 @@ class Bag:
         return {name: len(t) for name, t in self.topics.items()}
 
 
+class _RecordReader(StreamReader):
+    """``mcap``'s sequential reader, skipping the message-index records.
+
+    A sequential read does not need them, and parsing them costs a fifth of the read time.
+    """
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        if opcode == Opcode.MESSAGE_INDEX:
+            return None  # StreamReader.records skips the unread body as padding
+        return super()._read_record(opcode, length)
+
+
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Bag:
     """Read an MCAP recording sequentially, tolerating a missing summary/footer (killed writer).
 
@@ -447,24 +460,24 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Ba
     path = Path(path)
     wanted = None if topics is None else set(topics)
     schemas: dict[int, Schema] = {}
-    channels: dict[int, TopicMessages | None] = {}
+    sinks: dict[int, tuple[Any, Any] | None] = {}  # channel id -> (log_times.append, payloads.append)
     out: dict[str, TopicMessages] = {}
     metadata: dict[str, dict[str, str]] = {}
     profile = ""
     complete = False
     with open(path, "rb") as f:
-        reader = StreamReader(f)
         try:
-            for record in reader.records:
-                if isinstance(record, Message):
-                    target = channels.get(record.channel_id)
-                    if target is not None:
-                        target.log_times.append(record.log_time)
-                        target.payloads.append(record.data)
+            for record in _RecordReader(f).records:
+                if type(record) is Message:
+                    sink = sinks.get(record.channel_id)
+                    if sink is not None:
+                        sink[0](record.log_time)
+                        sink[1](record.data)
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
-                    channels[record.id] = _channel_topic(record, schemas, out, wanted)
+                    topic = _channel_topic(record, schemas, out, wanted)
+                    sinks[record.id] = None if topic is None else (topic.log_times.append, topic.payloads.append)
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Header):

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from finger_tap.io.mcap_bag import TopicMessages
-from finger_tap.model import Parameters, Trajectory
+
+if TYPE_CHECKING:  # the model (numba) is not needed to replay a recording
+    from finger_tap.model import Parameters, Trajectory
 
 #: muscle_states is muscle (flexor, extensor) x field, row-major (issue 4).
 MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")

@@ -6,7 +6,8 @@ paced by the wall clock at ``--rate`` Hz, with header stamps and ``/clock`` = si
 It waits until every publisher is matched by ``--subscribers`` subscriptions before the first
 message, waits for every reliable message to be acknowledged after the last, and prints one JSON
 line ``{"published": {topic: count}, ...}``. Late ticks are published at once, never skipped, so
-the count is exactly ``rate * duration`` per 1 kHz topic.
+the count is exactly ``rate * duration + 1`` per fast topic. :func:`write_bag` records the same
+messages straight to a file, without middleware.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from finger_tap.io.mcap_bag import DEFAULT_CHUNK_SIZE, BagWriter, QosOffer
 from finger_tap.io.runs import MUSCLE_STATE_FIELDS, running_cost
 from finger_tap.model import Parameters, Trajectory, load_coefficients, load_parameters, simulate
 
@@ -64,24 +67,87 @@ def trajectory(rate: float, duration: float,
     return simulate(params, excitation, t_end=duration, dt_out=1.0 / rate), params
 
 
-class Traffic(Node):
-    """Publishes one :class:`Trajectory` on the finger_tap topics."""
+#: Message class of every topic.
+TYPES = {"joint_states": JointState, "desired_joint_states": JointState, "/clock": Clock,
+         "muscle_excitation": Float64MultiArray, "muscle_states": Float64MultiArray,
+         "tracking_cost": Float64MultiArray, "excitation_coefficients": Float64MultiArray}
 
-    def __init__(self, traj: Trajectory, params: Parameters, topics: Sequence[str]) -> None:
-        super().__init__("finger_tap_synthetic")
-        self.traj = traj
+
+class Samples:
+    """The messages of each sample of a :class:`Trajectory` (times = simulation time)."""
+
+    def __init__(self, traj: Trajectory, params: Parameters, topics: Sequence[str] = ALL_TOPICS) -> None:
         unknown = set(topics) - set(ALL_TOPICS)
         if unknown:
             raise ValueError(f"unknown topics {sorted(unknown)}; choose from {ALL_TOPICS}")
-        types = {"joint_states": JointState, "desired_joint_states": JointState, "/clock": Clock,
-                 "muscle_excitation": Float64MultiArray, "muscle_states": Float64MultiArray,
-                 "tracking_cost": Float64MultiArray, "excitation_coefficients": Float64MultiArray}
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pubs = {name: self.create_publisher(types[name], name,
-                                                 latched if name == "excitation_coefficients" else 100)
-                     for name in topics}
-        self.published = dict.fromkeys(topics, 0)
+        self.traj = traj
+        self.topics = tuple(topics)
         self.cost = running_cost(traj, params)
+
+    def __len__(self) -> int:
+        return self.traj.t.size
+
+    def coefficients(self) -> Float64MultiArray:
+        """The (placeholder) latched excitation_coefficients message."""
+        return layout_array(np.arange(32.0), [("coefficients", 32)])
+
+    def row(self, i: int) -> list[tuple[str, object]]:
+        """(topic, message) of sample ``i`` for every selected topic due at this sample."""
+        tr = self.traj
+        t = stamp(tr.t[i])
+        js = JointState(name=["mcp"], position=[float(tr.theta[i])], velocity=[float(tr.omega[i])],
+                        effort=[float(tr.muscle_torque[i])])
+        js.header.stamp = t
+        desired = JointState(name=["mcp"], position=[float(tr.theta_desired[i])])
+        desired.header.stamp = t
+        states = np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
+                                  tr.fiber_velocity[i], tr.tendon_force[i]])
+        out = {
+            "joint_states": js, "desired_joint_states": desired,
+            "muscle_excitation": layout_array(tr.excitation[i], [("muscle", 2)]),
+            "muscle_states": layout_array(states, [("muscle", 2), ("field", len(MUSCLE_STATE_FIELDS))]),
+            "/clock": Clock(clock=t),
+        }
+        if i % COST_EVERY == 0:
+            out["tracking_cost"] = layout_array(self.cost[i], [("cost", 3)])
+        return [(name, msg) for name, msg in out.items() if name in self.topics]
+
+
+def write_bag(path: str | Path, samples: Samples, chunk_size: int = DEFAULT_CHUNK_SIZE) -> dict[str, int]:
+    """Record ``samples`` straight to an MCAP file (no middleware; log time = simulation time).
+
+    Returns the messages written per topic (resolved names, as the recorder writes them).
+    """
+    with BagWriter(path, chunk_size) as bag:
+        for name in samples.topics:
+            bag.add_topic(resolve(name), f"{TYPES[name].__module__.split('.')[0]}/msg/{TYPES[name].__name__}",
+                          [QosOffer(durability="transient_local", depth=1)
+                           if name == "excitation_coefficients" else QosOffer(depth=100)])
+        if "excitation_coefficients" in samples.topics:
+            bag.write("/excitation_coefficients", serialize_message(samples.coefficients()), 0)
+        for i in range(len(samples)):
+            log_time = round(samples.traj.t[i] * 1e9)
+            for name, msg in samples.row(i):
+                bag.write(resolve(name), serialize_message(msg), log_time)
+        return bag.counts()
+
+
+def resolve(name: str) -> str:
+    """Topic name in the root namespace."""
+    return name if name.startswith("/") else f"/{name}"
+
+
+class Traffic(Node):
+    """Publishes :class:`Samples` on the finger_tap topics."""
+
+    def __init__(self, samples: Samples) -> None:
+        super().__init__("finger_tap_synthetic")
+        self.samples = samples
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pubs = {name: self.create_publisher(TYPES[name], name,
+                                                 latched if name == "excitation_coefficients" else 100)
+                     for name in samples.topics}
+        self.published = dict.fromkeys(samples.topics, 0)
 
     def wait_matched(self, subscribers: int, timeout: float) -> None:
         """Block until every publisher has ``subscribers`` matched subscriptions."""
@@ -93,43 +159,20 @@ class Traffic(Node):
             rclpy.spin_once(self, timeout_sec=0.05)
 
     def _send(self, name: str, msg: object) -> None:
-        pub = self.pubs.get(name)
-        if pub is not None:
-            pub.publish(msg)
-            self.published[name] += 1
-
-    def publish_row(self, i: int) -> None:
-        """Publish sample ``i`` on every selected topic due at this tick."""
-        tr = self.traj
-        t = stamp(tr.t[i])
-        if "joint_states" in self.pubs:
-            js = JointState(name=["mcp"], position=[float(tr.theta[i])], velocity=[float(tr.omega[i])],
-                            effort=[float(tr.muscle_torque[i])])
-            js.header.stamp = t
-            self._send("joint_states", js)
-        if "desired_joint_states" in self.pubs:
-            dj = JointState(name=["mcp"], position=[float(tr.theta_desired[i])])
-            dj.header.stamp = t
-            self._send("desired_joint_states", dj)
-        self._send("muscle_excitation", layout_array(tr.excitation[i], [("muscle", 2)]))
-        if "muscle_states" in self.pubs:
-            rows = np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
-                                    tr.fiber_velocity[i], tr.tendon_force[i]])
-            self._send("muscle_states", layout_array(rows, [("muscle", 2), ("field", len(MUSCLE_STATE_FIELDS))]))
-        if "/clock" in self.pubs:
-            self._send("/clock", Clock(clock=t))
-        if i % COST_EVERY == 0:
-            self._send("tracking_cost", layout_array(self.cost[i], [("cost", 3)]))
+        self.pubs[name].publish(msg)
+        self.published[name] += 1
 
     def run(self, rate: float) -> None:
         """Publish every sample at ``rate`` Hz of wall time (late ticks at once), then wait for acks."""
-        self._send("excitation_coefficients", layout_array(np.arange(32.0), [("coefficients", 32)]))
+        if "excitation_coefficients" in self.pubs:
+            self._send("excitation_coefficients", self.samples.coefficients())
         start = time.perf_counter()
-        for i in range(self.traj.t.size):
+        for i in range(len(self.samples)):
             delay = start + i / rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            self.publish_row(i)
+            for name, msg in self.samples.row(i):
+                self._send(name, msg)
         for pub in self.pubs.values():
             pub.wait_for_all_acked(Duration(seconds=10))
 
@@ -144,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     traj, params = trajectory(args.rate, args.duration)
     rclpy.init()
-    node = Traffic(traj, params, args.topics)
+    node = Traffic(Samples(traj, params, args.topics))
     try:
         node.wait_matched(args.subscribers, args.match_timeout)
         start = time.perf_counter()
