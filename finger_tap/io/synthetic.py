@@ -3,11 +3,11 @@
 ``python -m finger_tap.io.synthetic --rate 1000 --duration 3`` simulates the example coefficient
 file offline and publishes the trajectory on the finger_tap topics (issue 4's message layouts),
 paced by the wall clock at ``--rate`` Hz, with header stamps and ``/clock`` = simulation time.
-It waits until every publisher is matched by ``--subscribers`` subscriptions before the first
-message, waits for every reliable message to be acknowledged after the last, and prints one JSON
-line ``{"published": {topic: count}, ...}``. Late ticks are published at once, never skipped, so
-the count is exactly ``rate * duration + 1`` per fast topic. :func:`write_bag` records the same
-messages straight to a file, without middleware.
+Before the first message it waits until every publisher (or those named by ``--match``) is matched
+by ``--subscribers`` subscriptions and prints ``{"matched": true}``; after the last it waits for
+every reliable message to be acknowledged and prints ``{"published": {topic: count}, ...}``.
+Late ticks are published at once, never skipped: each fast topic gets ``rate * duration + 1``
+messages. :func:`write_bag` records the same messages straight to a file, without middleware.
 """
 
 from __future__ import annotations
@@ -149,10 +149,11 @@ class Traffic(Node):
                      for name in samples.topics}
         self.published = dict.fromkeys(samples.topics, 0)
 
-    def wait_matched(self, subscribers: int, timeout: float) -> None:
-        """Block until every publisher has ``subscribers`` matched subscriptions."""
+    def wait_matched(self, subscribers: int, timeout: float, topics: Sequence[str] | None = None) -> None:
+        """Block until the publishers of ``topics`` (default: all) have ``subscribers`` matched subscriptions."""
         deadline = time.monotonic() + timeout
-        while any(p.get_subscription_count() < subscribers for p in self.pubs.values()):
+        waiting = [self.pubs[t] for t in (topics or self.pubs)]
+        while any(p.get_subscription_count() < subscribers for p in waiting):
             if time.monotonic() > deadline:
                 counts = {n: p.get_subscription_count() for n, p in self.pubs.items()}
                 raise TimeoutError(f"subscriptions not matched within {timeout} s: {counts}")
@@ -183,13 +184,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=3.0, help="published simulation time, s")
     parser.add_argument("--topics", nargs="+", default=list(ALL_TOPICS), help="topics to publish")
     parser.add_argument("--subscribers", type=int, default=1, help="subscriptions to wait for per topic")
+    parser.add_argument("--match", nargs="+", metavar="TOPIC", help="topics to wait for (default: all published)")
     parser.add_argument("--match-timeout", type=float, default=60.0, help="s")
     args = parser.parse_args(argv)
     traj, params = trajectory(args.rate, args.duration)
     rclpy.init()
     node = Traffic(Samples(traj, params, args.topics))
     try:
-        node.wait_matched(args.subscribers, args.match_timeout)
+        node.wait_matched(args.subscribers, args.match_timeout, args.match)
+        print(json.dumps({"matched": True}), flush=True)
         start = time.perf_counter()
         node.run(args.rate)
         wall = time.perf_counter() - start

@@ -9,8 +9,8 @@ Rerun stream (parameter ``rerun: true``, viewer at ``rerun_url``).
 
 Log time is the receive time on the node's clock (simulation time under ``use_sim_time``);
 publish time is the same (rclpy's events executor, which keeps up with several kHz, does not
-deliver the DDS message info). SIGINT or SIGTERM stops discovery, drains what the
-middleware has already received (until ``drain_timeout`` s pass without a message) and closes the
+deliver the DDS message info). SIGINT or SIGTERM stops discovery, takes what the
+middleware has already received (for at most ``drain_timeout`` s, default 0.5) and closes the
 file; SIGKILL leaves every completed chunk readable (see :func:`finger_tap.io.mcap_bag.read_bag`).
 On exit it prints one line per topic: messages received and written.
 """
@@ -185,11 +185,10 @@ def main(args: list[str] | None = None) -> int:
         while not stop:
             executor.spin_once(timeout_sec=0.1)
         node.stop_discovery()
-        quiet_since, seen = time.monotonic(), node.received.total()
-        while time.monotonic() - quiet_since < node.drain_timeout:
+        deadline, seen = time.monotonic() + node.drain_timeout, -1
+        while node.received.total() != seen and time.monotonic() < deadline:
+            seen = node.received.total()
             executor.spin_once(timeout_sec=0.05)
-            if node.received.total() != seen:
-                quiet_since, seen = time.monotonic(), node.received.total()
     finally:
         node.close()
         node.destroy_node()
