@@ -1,10 +1,11 @@
 """Local stage: SLSQP (scipy) on the Gauss-Newton-scaled coefficients, in rounds.
 
 Each round rescales at the current point (:mod:`finger_tap.optim.scaling`) and runs
-SLSQP with central-difference gradients (one batch of 61 simulations each; forward
-differences were measured 30 % wrong near the optimum, the curvature being about
-1e5 along the stiffest direction) and the bound 0 <= u <= 1 as linear inequalities
-on the period grid. A fresh scaling each round restarts the quasi-Newton matrix from a good
+SLSQP in the scaled coordinates z, with forward-difference gradients along them (one
+batch of 31 simulations; forward differences in the raw coefficients were measured
+30 % wrong near the optimum, the curvature being about 1e5 along the stiffest
+direction, but in z it is about 1) and the bound 0 <= u <= 1 as linear
+inequalities on the period grid. A fresh scaling each round restarts the quasi-Newton matrix from a good
 approximation instead of letting BFGS learn ten decades of curvature.
 """
 
@@ -82,7 +83,7 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, i
     ]
     res = minimize(
         lambda z: objective.cost(scaling.to_x(z)), np.zeros(x.size),
-        jac=lambda z: scaling.matrix.T @ objective.cost_and_gradient(scaling.to_x(z), central=True)[1],
+        jac=lambda z: objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix)[1],
         constraints=bounds, method="SLSQP", options={"maxiter": iterations, "ftol": 1e-12},
     )
     return scaling.to_x(res.x), int(res.nit)

@@ -99,6 +99,17 @@ class Objective:
         r = self.residuals(np.vstack([x, x + eye, x - eye]))
         return r[0], (r[1 : self.size + 1] - r[self.size + 1 :]).T / (2.0 * FD_STEP)
 
+    def cost_and_directional_gradient(self, x: np.ndarray, directions: np.ndarray) -> tuple[float, np.ndarray]:
+        """J(x) and the forward differences (J(x + h d_i) - J(x)) / h along the columns d_i of ``directions``.
+
+        In well-scaled directions (J's curvature about 1, see :mod:`finger_tap.optim.scaling`)
+        the truncation error h/2 is negligible, so this is dJ/dz for x = x0 + S z at 2K + 2
+        simulations instead of central differences' 4K + 3.
+        """
+        x = np.asarray(x, dtype=float).ravel()
+        j = self.costs(np.vstack([x, x + FD_STEP * np.asarray(directions).T]))
+        return float(j[0]), (j[1:] - j[0]) / FD_STEP
+
     def cost_and_gradient(self, x: np.ndarray, central: bool = False) -> tuple[float, np.ndarray]:
         """J(x) and dJ/dx by forward (or central) differences of J, in one batch."""
         x = np.asarray(x, dtype=float).ravel()

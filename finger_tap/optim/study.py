@@ -4,7 +4,8 @@ Groups (MODEL.md section 8, issue 3): the frequency ``sweep``; ``mass_50`` (fing
 mass and inertia halved, 2 Hz); ``small_amplitude`` (25 % of the amplitude, swept to
 at least 10 Hz so the limit shows); ``specific_tension`` (F_max for 35, 50 and 70
 N/cm^2 at 6 and 7 Hz; 50 is the sweep's own case). Each solve starts, besides the
-feed-forward guess, from its neighbour's optimum (continuation). Every finished case
+feed-forward guess, from a neighbour's optimum (continuation): sweeps solve every
+other frequency first, so the ones between continue from the better of both sides. Every finished case
 is written at once (atomically), so an interrupted study keeps its work and a rerun
 with the same plan resumes where it stopped.
 """
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from finger_tap.model import Parameters
+from finger_tap.model import BatchSimulator, Excitation, Parameters
 from finger_tap.optim.case_metrics import case_record, record_excitation
 from finger_tap.optim.solve import SolveSettings, optimize
 
@@ -96,12 +97,12 @@ class StudyPlan:
         return cls(sweep, small, tension, (35.0, 50.0, 70.0), base.task.amplitude, 0.25, False, settings)
 
     def cases(self) -> list[Case]:
-        """Every case to solve, in solving order (continuation runs along each list)."""
+        """Every case to solve, in solving order."""
         small = self.amplitude * self.small_amplitude_fraction
         return [
-            *(Case("sweep", f, self.amplitude) for f in self.frequencies),
+            *(Case("sweep", f, self.amplitude) for f in _coarse_first(self.frequencies)),
             Case("mass_50", 2.0, self.amplitude, mass_scale=0.5),
-            *(Case("small_amplitude", f, small) for f in self.small_amplitude_frequencies),
+            *(Case("small_amplitude", f, small) for f in _coarse_first(self.small_amplitude_frequencies)),
             *(Case("specific_tension", f, self.amplitude, specific_tension=s)
               for f in self.tension_frequencies for s in self.tensions),
         ]
@@ -136,13 +137,29 @@ def load_results(path: Path, plan: StudyPlan) -> dict[str, Any]:
     return {"plan": plan.describe(), **{g: [] for g in GROUPS}}
 
 
-def _neighbour(document: dict[str, Any], case: Case) -> dict[str, Any] | None:
-    """The finished record to continue from: the previous frequency of a sweep, else the sweep's at this one."""
+def _neighbours(document: dict[str, Any], case: Case) -> list[dict[str, Any]]:
+    """Finished records to continue from: the nearest frequencies below and above in a sweep,
+    else the sweep's record at this frequency."""
     if case.group in ("sweep", "small_amplitude"):
-        below = [r for r in document[case.group] if r["frequency"] < case.frequency]
-        return below[-1] if below else None
-    matches = [r for r in document["sweep"] if math.isclose(r["frequency"], case.frequency)]
-    return matches[0] if matches else None
+        done = document[case.group]
+        below = [r for r in done if r["frequency"] < case.frequency]
+        above = [r for r in done if r["frequency"] > case.frequency]
+        return below[-1:] + above[:1]
+    return [r for r in document["sweep"] if math.isclose(r["frequency"], case.frequency)]
+
+
+def _continuation(params: Parameters, records: list[dict[str, Any]]) -> Excitation | None:
+    """The neighbour whose waveform (same coefficients, this task's frequency) has the lowest J here."""
+    if not records:
+        return None
+    candidates = [record_excitation(r) for r in records]
+    J = BatchSimulator(params).costs(np.array([c.linear for c in candidates]))[2]
+    return candidates[int(np.argmin(J))]
+
+
+def _coarse_first(frequencies: tuple[float, ...]) -> list[float]:
+    """Every other frequency first, then the ones between: those then continue from both sides."""
+    return list(frequencies[::2]) + list(frequencies[1::2])
 
 
 def run_cases(base: Parameters, plan: StudyPlan, path: Path, say: Callable[[str], None]) -> dict[str, Any]:
@@ -163,8 +180,7 @@ def run_cases(base: Parameters, plan: StudyPlan, path: Path, say: Callable[[str]
                           if math.isclose(r["frequency"], case.frequency))
         else:
             params = case.parameters(base)
-            previous = _neighbour(document, case)
-            initial = record_excitation(previous) if previous is not None else None
+            initial = _continuation(params, _neighbours(document, case))
             solution = optimize(params, settings=plan.settings, initial=initial)
             record = case_record(params, solution, mass_scale=case.mass_scale,
                                  specific_tension=case.specific_tension)

@@ -1,0 +1,126 @@
+"""results/REPORT.md: the figures, the cases, and the paper's claims checked one by one."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+CASE_COLUMNS = ("frequency", "J", "J1", "J2", "tracking_share", "max_u_flexor", "max_u_extensor",
+                "mean_a_flexor", "mean_a_extensor", "max_fiber_speed", "rms_error_deg", "amplitude_ratio",
+                "constraint_violation", "solve_seconds", "starts", "J_spread")
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def _table(records: list[dict[str, Any]], columns: tuple[str, ...] = CASE_COLUMNS) -> str:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in records]
+    return "\n".join(lines)
+
+
+def _at(records: list[dict[str, Any]], frequency: float) -> dict[str, Any] | None:
+    return next((r for r in records if math.isclose(r["frequency"], frequency)), None)
+
+
+def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(claim, paper, finger_tap, verdict) rows, computed from the study document."""
+    sweep, small = doc["sweep"], doc["small_amplitude"]
+    mtf = doc["max_tapping_frequency"]
+    rows: list[tuple[str, str, str, str]] = []
+    values = ", ".join(f"{k}: {_fmt(v['value'])} Hz" for k, v in mtf.items())
+    first_sat = next((r["frequency"] for r in sweep if r["max_u_extensor"] >= 0.995), None)
+    unsat = mtf["unsaturated_excitation"]["value"]
+    rows.append(("Maximum tapping frequency", "about 6 Hz (experiments 6.25-6.6 Hz)", values,
+                 "agrees" if unsat is not None and 5.5 <= unsat <= 6.5 else "differs"))
+    rows.append(("Extensor saturates (u_ext = 1)", "at about 6.5 Hz",
+                 f"first sweep frequency with max u_ext >= 0.995: {_fmt(first_sat)} Hz",
+                 "agrees" if first_sat is not None and 6.0 <= first_sat <= 7.0 else "differs"))
+    knee = mtf["j2_knee"]["value"]
+    rows.append(("Tracking worsens faster beyond saturation", "slope change of log J2 after 6-6.5 Hz",
+                 f"knee of log10 J2 at {_fmt(knee)} Hz", "agrees" if knee is not None and 5.5 <= knee <= 7.0
+                 else "differs"))
+    r2 = _at(sweep, 2.0)
+    if r2 is not None:
+        ratio = r2["mean_a_extensor"] / max(r2["mean_a_flexor"], 1e-12)
+        rows.append(("2 Hz: extensor does most of the work, flexor nearly silent", "qualitative",
+                     f"rms error {r2['rms_error_deg']:.3f} deg; mean a_ext {r2['mean_a_extensor']:.4f} vs a_flex "
+                     f"{r2['mean_a_flexor']:.4f} (x{ratio:.1f}); max u_flex {r2['max_u_flexor']:.3f}",
+                     "agrees" if ratio > 2 else "differs"))
+    if doc["mass_50"] and r2 is not None:
+        m = doc["mass_50"][0]
+        rows.append(("50 % mass and inertia at 2 Hz", "tracking as good, excitations roughly half",
+                     f"rms error {m['rms_error_deg']:.3f} vs {r2['rms_error_deg']:.3f} deg; max u_ext "
+                     f"{m['max_u_extensor']:.3f} vs {r2['max_u_extensor']:.3f} "
+                     f"(x{m['max_u_extensor'] / r2['max_u_extensor']:.2f}); mean a_ext x"
+                     f"{m['mean_a_extensor'] / r2['mean_a_extensor']:.2f}",
+                     "agrees" if 0.35 <= m["max_u_extensor"] / r2["max_u_extensor"] <= 0.7 else "differs"))
+    op = next((p for p in doc["frequency_response"]["operating_points"] if p["c"] == 0.5 and p["A"] == 0.5), None)
+    if op is not None:
+        ok = abs(op["bandwidth_3db_hz"] - 4.5) < 0.5 and abs(op["attenuation_6hz_db"] - 4.0) < 0.5
+        rows.append(("Activation dynamics: low-pass, -3 dB near 4.5 Hz, 4 dB (63 %) at 6 Hz", "4.5 Hz, 4 dB",
+                     f"c = 0.5, A = 0.5: {op['bandwidth_3db_hz']:.2f} Hz, {op['attenuation_6hz_db']:.2f} dB "
+                     f"({10 ** (-op['attenuation_6hz_db'] / 20):.0%}); other operating points: "
+                     + "; ".join(f"c={p['c']:g} A={p['A']:g}: {p['bandwidth_3db_hz']:.2f} Hz"
+                                 for p in doc["frequency_response"]["operating_points"] if p is not op),
+                     "agrees" if ok else "differs"))
+    r6 = _at(sweep, 6.0)
+    if r6 is not None:
+        speed = r6["max_fiber_speed"]
+        rows.append(("Fibre shortening speed at about 6 Hz", "up to 117 mm/s (0.66 L_opt/s)",
+                     f"max |v_ce| {speed * 1e3:.0f} mm/s ({speed / 0.178:.2f} L_opt/s)",
+                     "agrees" if 0.08 <= speed <= 0.16 else "differs"))
+    if small:
+        rows.append(("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
+                     "about 7.5 Hz, co-contraction",
+                     "; ".join(f"{k}: {_fmt(v['value_small_amplitude'])} Hz" for k, v in mtf.items())
+                     + "; max u at the highest frequency: "
+                     f"flex {small[-1]['max_u_flexor']:.2f}, ext {small[-1]['max_u_extensor']:.2f}",
+                     "agrees" if (mtf["tracking_error"]["value_small_amplitude"] or 0)
+                     > (mtf["tracking_error"]["value"] or 0) else "differs"))
+    tension = doc["specific_tension"]
+    if tension:
+        text = "; ".join(f"{r['frequency']:g} Hz, {r['specific_tension']:g} N/cm^2: J2 {r['J2']:.3g}, rms "
+                         f"{r['rms_error_deg']:.2f} deg, max u_ext {r['max_u_extensor']:.2f}" for r in tension)
+        rows.append(("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
+                     "see values"))
+    return rows
+
+
+def write_report(doc: dict[str, Any], figures: dict[str, str], path: Path) -> None:
+    """Write REPORT.md from the study document and the figure file names (relative to the report)."""
+    out = ["# finger_tap study report", "",
+           "Generated by `finger-tap study` from `study.json`; every number below is recomputed from that file. "
+           "Model and task: MODEL.md (Thelen 2003 muscles as in OpenSim 4.6, constant moment arms, "
+           "tendon slack 0.15 m, fibre at optimal length at theta = 0, three cycles from theta_d(0) with "
+           "a = u(0) and static fibres).", ""]
+    plan = doc["plan"]
+    out += [f"Plan: sweep {plan['frequencies'][0]:g}-{plan['frequencies'][-1]:g} Hz "
+            f"({len(plan['frequencies'])} frequencies), quick = {plan['quick']}, seed {plan['seed']}.", ""]
+    out += ["## Claims of the paper against finger_tap", "",
+            "| claim | paper | finger_tap | verdict |", "|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in claims(doc)]
+    out += ["", "## Maximum tapping frequency", "", "| criterion | definition | A = 0.31 rad | A = 25 % |",
+            "|---|---|---|---|"]
+    out += [f"| {k} | {v['definition']} | {_fmt(v['value'])} | {_fmt(v['value_small_amplitude'])} |"
+            for k, v in doc["max_tapping_frequency"].items()]
+    out += ["", "## Figures", ""]
+    out += [f"### {title}\n\n![{title}]({name})\n" for title, name in figures.items()]
+    for group in ("sweep", "small_amplitude", "mass_50", "specific_tension"):
+        if doc[group]:
+            columns = CASE_COLUMNS + (("specific_tension",) if group == "specific_tension" else ())
+            out += [f"## Cases: {group}", "", _table(doc[group], columns), ""]
+    out += ["## Frequency response of activation dynamics", "",
+            "| c | A | -3 dB bandwidth (Hz) | attenuation at 6 Hz (dB) |", "|---|---|---|---|"]
+    out += [f"| {p['c']:g} | {p['A']:g} | {_fmt(p['bandwidth_3db_hz'])} | {_fmt(p['attenuation_6hz_db'])} |"
+            for p in doc["frequency_response"]["operating_points"]]
+    notes = Path(__file__).with_name("report_notes.md")
+    if notes.is_file():
+        out += ["", notes.read_text()]
+    path.write_text("\n".join(out) + "\n")
