@@ -185,12 +185,19 @@ class LiveStream:
 
     period = 0.2  #: s between batches
 
-    def __init__(self, url: str) -> None:
-        self.rec = recording()
-        self.rec.connect_grpc(url, default_blueprint=blueprint())
-        log_styles(self.rec)
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        rec.send_blueprint(blueprint())
+        log_styles(rec)
         self._topics: dict[str, TopicMessages] = {}
         self._offset: float | None = None
+
+    @classmethod
+    def connect(cls, url: str) -> LiveStream:
+        """A live stream to the viewer (or gRPC proxy) at ``url``, e.g. ``rerun+http://127.0.0.1:9876/proxy``."""
+        rec = recording()
+        rec.connect_grpc(url, default_blueprint=blueprint())
+        return cls(rec)
 
     def add_topic(self, name: str, type_name: str) -> None:
         """Accept messages of a topic from now on."""

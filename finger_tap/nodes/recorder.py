@@ -93,7 +93,7 @@ class Recorder(Node):
         if live:
             from finger_tap.io.rerun_views import LiveStream
 
-            self.live = LiveStream(rerun_url)
+            self.live = LiveStream.connect(rerun_url)
         self._wanted = {self.resolve_topic_name(t) for t in topics}
         self._subscriptions_by_topic: dict[str, Any] = {}
         self.received: Counter[str] = Counter()

@@ -1,0 +1,242 @@
+"""Rerun views: running cost, .rrd files that ``rerun rrd verify`` accepts, Rerun's own MCAP import,
+the live stream, replay servers on 127.0.0.1, and a headless screenshot showing plotted lines."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_tap.io.mcap_bag import read_bag
+from finger_tap.io.rerun_views import PLOTS, LiveStream, recording
+from finger_tap.io.runs import run_from_topics, running_cost
+from finger_tap.io.synthetic import Samples, trajectory, write_bag
+from finger_tap.model import load_coefficients, load_parameters, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+RERUN = str(Path(sys.executable).with_name("rerun"))
+ARTIFACTS = ROOT / "test-artifacts"
+
+
+@pytest.fixture(autouse=True)
+def rerun_home(tmp_path, monkeypatch):
+    """Rerun writes analytics settings under $HOME: keep them in the test's temp dir."""
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
+
+
+@pytest.fixture(scope="module")
+def bag_path(tmp_path_factory) -> Path:
+    traj, params = trajectory(rate=1000.0, duration=2.0)
+    path = tmp_path_factory.mktemp("bag") / "run.mcap"
+    write_bag(path, Samples(traj, params), chunk_size=64 * 1024)
+    return path
+
+
+def rerun(*args: str, timeout: float = 120) -> str:
+    out = subprocess.run([RERUN, *args], capture_output=True, text=True, timeout=timeout, env=os.environ)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout + out.stderr
+
+
+def verify(rrd: Path) -> None:
+    assert "verified without error" in rerun("rrd", "verify", str(rrd))
+
+
+def rows_per_entity(rrd: Path) -> Counter[str]:
+    """Rows of data (scalars, 3D line strips) logged per entity, from ``rerun rrd print``."""
+    rows: Counter[str] = Counter()
+    for m in re.finditer(r"with ([\d ,]+) rows? \([^)]*\) - (\S+) - data columns: \[([^\]]*)\]",
+                         rerun("rrd", "print", str(rrd))):
+        if "Scalars:scalars" in m.group(3) or "LineStrips3D:strips" in m.group(3):
+            rows[m.group(2)] += int(re.sub(r"[ ,]", "", m.group(1)))
+    return rows
+
+
+def finger_tap(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "finger_tap.cli", *args], capture_output=True, text=True,
+                          timeout=300, env=os.environ)
+
+
+def test_running_cost_ends_at_the_trajectory_cost():
+    params = load_parameters(None)
+    excitation = load_coefficients(ROOT / "config" / "example_coefficients.yaml")
+    params = params.replace(**{"task.frequency": excitation.frequency})
+    traj = simulate(params, excitation)
+    np.testing.assert_allclose(running_cost(traj, params)[-1], [traj.effort, traj.tracking, traj.cost], rtol=1e-12)
+
+
+def test_replay_save_verifies_and_holds_every_sample(bag_path, tmp_path):
+    rrd = tmp_path / "replay.rrd"
+    result = finger_tap("replay", str(bag_path), "--save", str(rrd))
+    assert result.returncode == 0, result.stderr
+    verify(rrd)
+    rows = rows_per_entity(rrd)
+    samples = 2001
+    for entity in ("/plots/angle/theta", "/plots/angle/theta_d", "/plots/flexor/a", "/plots/extensor/u",
+                   "/plots/force/flexor", "/plots/fiber_velocity/extensor", "/finger/segment", "/finger/flexor"):
+        assert rows[entity] == samples, entity
+    assert rows["/plots/cost/J"] == 21
+
+
+def test_simulate_rrd_verifies(tmp_path):
+    rrd = tmp_path / "sim.rrd"
+    result = finger_tap("simulate", "--coefficients", str(ROOT / "config" / "example_coefficients.yaml"),
+                        "--out", str(tmp_path / "sim.csv"), "--rrd", str(rrd))
+    assert result.returncode == 0, result.stderr
+    verify(rrd)
+    assert rows_per_entity(rrd)["/plots/angle/theta"] == len((tmp_path / "sim.csv").read_text().splitlines()) - 1
+
+
+def test_replay_of_a_killed_recording(bag_path, tmp_path):
+    truncated = tmp_path / "killed.mcap"
+    truncated.write_bytes(bag_path.read_bytes()[: bag_path.stat().st_size // 2])
+    rrd = tmp_path / "killed.rrd"
+    result = finger_tap("replay", str(truncated), "--save", str(rrd))
+    assert result.returncode == 0 and "file ends early" in result.stdout, result.stderr
+    verify(rrd)
+    assert 0 < rows_per_entity(rrd)["/plots/angle/theta"] < 2001
+
+
+def test_replay_rejects_missing_file(tmp_path):
+    result = finger_tap("replay", str(tmp_path / "nope.mcap"), "--save", str(tmp_path / "x.rrd"))
+    assert result.returncode == 2 and "no such file" in result.stderr
+
+
+def test_rerun_mcap_convert_gives_joint_state_scalars(bag_path, tmp_path):
+    """Rerun's own MCAP import (``rerun FILE.mcap`` / ``rerun mcap convert``) plots joint_states."""
+    rrd = tmp_path / "converted.rrd"
+    rerun("mcap", "convert", str(bag_path), "-o", str(rrd))
+    verify(rrd)
+    printed = rerun("rrd", "print", str(rrd))
+    assert re.search(r"- /joint_states/position - data columns: \[Scalars:scalars", printed)
+    assert rows_per_entity(rrd)["/joint_states/position"] == 2001
+
+
+def test_live_stream_batches_equal_one_replay(bag_path, tmp_path):
+    """The live path (batches of received messages) logs the same samples as a replay."""
+    bag = read_bag(bag_path)
+    rec = recording("live")
+    memory = rec.memory_recording()
+    live = LiveStream(rec)
+    for topic in bag.topics.values():
+        live.add_topic(topic.name, topic.type_name)
+    merged = sorted((t, topic.name, p) for topic in bag.topics.values() for t, p in zip(topic.log_times,
+                                                                                         topic.payloads, strict=True))
+    for k, (log_time, name, payload) in enumerate(merged):
+        live.push(name, payload, log_time)
+        if k % 997 == 0:
+            live.flush()
+    live.flush()
+    rec.flush()
+    rrd = tmp_path / "live.rrd"
+    rrd.write_bytes(memory.drain_as_bytes())
+    verify(rrd)
+    rows = rows_per_entity(rrd)
+    whole = run_from_topics(bag.topics)
+    assert rows["/plots/angle/theta"] == whole.t.size and rows["/plots/flexor/a"] == whole.t_muscle.size
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def listening_addresses(pid: int) -> set[str]:
+    """Local addresses of the TCP sockets process ``pid`` listens on (from ``ss``)."""
+    out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout
+    return {line.split()[3].rsplit(":", 1)[0] for line in out.splitlines() if f"pid={pid}," in line}
+
+
+@pytest.mark.slow
+def test_serve_web_binds_localhost_and_stops_on_ctrl_c(bag_path):
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "replay", str(bag_path), "--serve-web",
+                             "--port", str(port)], env=os.environ, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as page:
+                    assert page.status == 200
+                    break
+            except OSError:
+                assert time.monotonic() < deadline and proc.poll() is None, "web viewer never answered"
+                time.sleep(0.2)
+        group = [int(p) for p in subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True,
+                                                text=True).stdout.split()]
+        assert set().union(*(listening_addresses(pid) for pid in group)) == {"127.0.0.1"}
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True).returncode == 0:
+            assert time.monotonic() < deadline, "viewer still running after Ctrl-C"
+            time.sleep(0.1)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=30)
+
+
+# --------------------------------------------------------------------------- screenshot
+
+#: Layout of blueprint() at any window size (fractions of the image): 3D view on the left third,
+#: the plot grid (2 columns x 3 rows) on the right two thirds, between the top bar and the time bar.
+TOP, BOTTOM, SPLIT = 0.036, 0.972, 1 / 3
+
+
+def regions(width: int, height: int) -> dict[str, tuple[slice, slice]]:
+    """(rows, cols) pixel slices of the inside of each view, margins (titles, axes) left out."""
+    out = {"finger": (slice(int(height * (TOP + 0.05)), int(height * (BOTTOM - 0.05))),
+                      slice(int(width * 0.02), int(width * (SPLIT - 0.02))))}
+    cell_w, cell_h = (1 - SPLIT) / 2, (BOTTOM - TOP) / 3
+    for k, (origin, _) in enumerate(PLOTS):
+        row, col = divmod(k, 2)
+        x0, y0 = SPLIT + col * cell_w, TOP + row * cell_h
+        out[origin] = (slice(int(height * (y0 + 0.15 * cell_h)), int(height * (y0 + 0.9 * cell_h))),
+                       slice(int(width * (x0 + 0.1 * cell_w)), int(width * (x0 + 0.95 * cell_w))))
+    return out
+
+
+def line_shares(png: Path) -> dict[str, float]:
+    """Share of saturated (plotted-line coloured) pixels in each view; grids, text and background are grey."""
+    import matplotlib.image
+
+    rgb = (matplotlib.image.imread(png)[..., :3] * 255).astype(int)
+    saturated = (rgb.max(axis=-1) - rgb.min(axis=-1)) > 50
+    return {name: float(saturated[r, c].mean()) for name, (r, c) in regions(rgb.shape[1], rgb.shape[0]).items()}
+
+
+@pytest.mark.slow
+def test_headless_screenshot_shows_lines_in_every_view(bag_path, tmp_path):
+    """Render the replay in Rerun's native viewer, headless on Mesa's software Vulkan (lavapipe).
+
+    The viewer may shoot before it has ingested the file (a loading view, no lines): such a shot is
+    retried; views that stay empty fail. The PNG is kept in test-artifacts/.
+    """
+    rrd = tmp_path / "replay.rrd"
+    assert finger_tap("replay", str(bag_path), "--save", str(rrd)).returncode == 0
+    ARTIFACTS.mkdir(exist_ok=True)
+    png = ARTIFACTS / "replay_screenshot.png"
+    env = dict(os.environ, WGPU_BACKEND="vulkan", RUST_LOG="error")  # no notification toasts over the plots
+    for _attempt in range(4):
+        png.unlink(missing_ok=True)
+        subprocess.run([RERUN, str(rrd), "--headless", "--bind", "127.0.0.1", "--port", str(free_port()),
+                        "--screenshot-to", str(png), "--window-size", "1600x1000"],
+                       env=env, capture_output=True, timeout=300, check=True)
+        shares = line_shares(png)
+        if min(shares.values()) > 0.002:
+            break
+    assert min(shares.values()) > 0.002, shares
