@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench lint clean
+.PHONY: run test bench lint clean viewer-deps
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,8 +16,13 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg
 run: $(STAMP)
 	$(BIN)/finger-tap simulate --coefficients config/example_coefficients.yaml --out runs/simulate.csv
 
+## Mesa's software Vulkan driver (Debian), for the headless Rerun screenshot test; quiet no-op once installed.
+viewer-deps:
+	@dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers >/dev/null)
+
 ## The tests, plus ruff.
-test: $(STAMP)
+test: $(STAMP) viewer-deps
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
