@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from finger_tap.io.mcap_bag import read_bag
-from finger_tap.io.rerun_views import PLOTS, LiveStream, recording
-from finger_tap.io.runs import run_from_topics, running_cost
+from finger_tap.io.rerun_views import PLOTS, LiveStream, recording, save_rrds
+from finger_tap.io.runs import run_from_topics, running_cost, runs_from_study
 from finger_tap.io.synthetic import Samples, trajectory, write_bag
 from finger_tap.model import load_coefficients, load_parameters, simulate
 
@@ -240,3 +240,17 @@ def test_headless_screenshot_shows_lines_in_every_view(bag_path, tmp_path):
         if min(shares.values()) > 0.002:
             break
     assert min(shares.values()) > 0.002, shares
+
+
+def test_study_views_one_recording_per_case(tmp_path):
+    """``study --rrd``: every case of a study document re-simulated, one recording each, in one file."""
+    excitation = load_coefficients(ROOT / "config" / "example_coefficients.yaml")
+    record = {"frequency": excitation.frequency, "amplitude": 0.31, "mass_scale": 1.0, "specific_tension": 50.0,
+              "coefficients": {"flexor": list(excitation.flexor), "extensor": list(excitation.extensor)}}
+    document = {"sweep": [record], "mass_50": [dict(record, mass_scale=0.5)]}
+    runs = runs_from_study(load_parameters(None), document)
+    assert list(runs) == ["sweep 2 Hz, A = 0.31 rad", "mass_50 2 Hz, A = 0.31 rad, mass x0.5"]
+    rrd = save_rrds(runs, tmp_path / "study.rrd")
+    verify(rrd)
+    printed = rerun("rrd", "print", str(rrd))
+    assert all(name in printed for name in runs)

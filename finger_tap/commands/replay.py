@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -33,18 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def rerun_cli() -> str:
-    """The ``rerun`` executable installed beside this interpreter (or on PATH)."""
-    local = Path(sys.executable).with_name("rerun")
-    found = str(local) if local.exists() else shutil.which("rerun")
-    if found is None:
-        raise InputError("the 'rerun' executable (rerun-sdk) is not installed")
-    return found
-
-
 def run(args: argparse.Namespace) -> int:
     from finger_tap.io.mcap_bag import read_bag
-    from finger_tap.io.rerun_views import rrd_bytes, save_rrd
+    from finger_tap.io.rerun_views import rerun_cli, rrd_bytes, save_rrd
     from finger_tap.io.runs import run_from_topics
 
     path = Path(args.mcap)

@@ -23,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frequency", type=float, default=7.5, metavar="HZ",
                    help="last frequency of the sweep, Hz (default 7.5; 10 extends it)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global search (default 0)")
+    p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
     p.set_defaults(func=run)
 
 
@@ -47,4 +48,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise
     finish(base, document, out, say)
+    if args.rrd:
+        from finger_tap.io.rerun_views import save_rrds
+        from finger_tap.io.runs import runs_from_study
+
+        say(f"Rerun views -> {save_rrds(runs_from_study(base, document), args.rrd)}")
     return 0

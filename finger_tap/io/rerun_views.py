@@ -2,7 +2,7 @@
 
 :func:`send_run` logs a :class:`~finger_tap.io.runs.RunData` with ``rr.send_columns`` on the
 ``sim_time`` timeline (durations, s). The same call serves ``finger-tap replay`` (an MCAP file),
-``simulate --rrd`` / ``study --rrd`` (offline trajectories, :func:`save_rrd`) and the live stream
+``simulate --rrd`` / ``study --rrd`` (offline trajectories, :func:`save_rrd`, :func:`save_rrds`) and the live stream
 (:class:`LiveStream`, used by the recorder node for ``bringup --rerun``), which sends each batch
 of received messages as it comes.
 
@@ -15,12 +15,18 @@ by activation (blue at 0 to red at 1). Drawing dimensions are illustrative only.
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from finger_tap.errors import InputError
 from finger_tap.io.mcap_bag import TopicMessages, message_definition
 from finger_tap.io.runs import RunData, run_from_topics
 
@@ -165,6 +171,29 @@ def save_rrd(run: RunData, path: str | os.PathLike, recording_id: str | None = N
     rec.flush()
     rec.disconnect()
     return path
+
+
+def save_rrds(runs: Mapping[str, RunData], path: str | os.PathLike) -> Path:
+    """Write several runs to one .rrd, one recording each (recording id = key), via ``rerun rrd merge``."""
+    path = Path(path)
+    if len(runs) == 1:
+        [(name, run)] = runs.items()
+        return save_rrd(run, path, recording_id=name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        parts = [str(save_rrd(run, Path(tmp) / f"{k}.rrd", recording_id=name))
+                 for k, (name, run) in enumerate(runs.items())]
+        subprocess.run([rerun_cli(), "rrd", "merge", *parts, "-o", str(path)], check=True, capture_output=True)
+    return path
+
+
+def rerun_cli() -> str:
+    """The ``rerun`` executable installed beside this interpreter (or on PATH)."""
+    local = Path(sys.executable).with_name("rerun")
+    found = str(local) if local.exists() else shutil.which("rerun")
+    if found is None:
+        raise InputError("the 'rerun' executable (rerun-sdk) is not installed")
+    return found
 
 
 def rrd_bytes(run: RunData, recording_id: str | None = None) -> bytes:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -85,6 +85,25 @@ def run_from_trajectory(traj: Trajectory, params: Parameters) -> RunData:
         fiber_velocity=traj.fiber_velocity, tendon_force=traj.tendon_force,
         t_cost=traj.t, cost=running_cost(traj, params),
     )
+
+
+def runs_from_study(base: Parameters, document: Mapping[str, Any]) -> dict[str, RunData]:
+    """The views of every solved case of a study document (study.json), keyed by case label.
+
+    Each case's optimum is re-simulated offline with the case's parameters (``Case.parameters``).
+    """
+    from finger_tap.model import simulate
+    from finger_tap.optim.case_metrics import record_excitation
+    from finger_tap.optim.study import GROUPS, Case
+
+    out = {}
+    for group in GROUPS:
+        for record in document.get(group, []):
+            case = Case(group, record["frequency"], record["amplitude"], record["mass_scale"],
+                        record["specific_tension"])
+            params = case.parameters(base)
+            out[case.label()] = run_from_trajectory(simulate(params, record_excitation(record)), params)
+    return out
 
 
 def _find(topics: Mapping[str, TopicMessages], name: str) -> TopicMessages | None:
