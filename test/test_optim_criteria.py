@@ -1,0 +1,29 @@
+"""Maximum-tapping-frequency criteria on synthetic sweeps."""
+
+import numpy as np
+
+from finger_tap.optim.criteria import j2_knee, max_tapping_frequency, tracking, unsaturated
+
+
+def sweep(max_u, rms_deg, j2):
+    return [{"frequency": 2.0 + 0.5 * i, "max_u_flexor": 0.1, "max_u_extensor": u, "rms_error_deg": e,
+             "amplitude": 0.31, "J2": j} for i, (u, e, j) in enumerate(zip(max_u, rms_deg, j2, strict=True))]
+
+
+def test_criteria_pick_the_last_passing_frequency_and_the_knee():
+    records = sweep([0.2, 0.5, 0.9, 1.0, 1.0], [0.1, 0.5, 1.0, 2.5, 6.0], [1e-5, 2e-5, 4e-5, 1e-3, 1e-2])
+    assert unsaturated(records) == 3.0
+    assert tracking(records) == 3.0  # 10 % of 0.31 rad = 1.78 deg
+    assert j2_knee(records) == 3.0  # slope of log J2 jumps after 3 Hz
+    table = max_tapping_frequency(records, records[:2])
+    assert set(table) == {"unsaturated_excitation", "tracking_error", "j2_knee"}
+    assert all("definition" in v and "value" in v for v in table.values())
+    assert table["j2_knee"]["value_small_amplitude"] is None  # two points: no knee
+
+
+def test_criteria_when_never_or_always_met():
+    saturated = sweep([1.0, 1.0, 1.0], [5.0, 6.0, 7.0], np.geomspace(1e-2, 1e-1, 3))
+    assert unsaturated(saturated) is None
+    assert tracking(saturated) is None
+    easy = sweep([0.1, 0.2, 0.3], [0.1, 0.1, 0.1], [1e-6, 1e-6, 1e-6])
+    assert unsaturated(easy) == 3.0

@@ -1,0 +1,65 @@
+"""optimize(): tracking at 2 Hz, the bound on the fine grid, reproducibility, the metrics contract."""
+
+import math
+
+import numpy as np
+import pytest
+
+from finger_tap.model import defaults, simulate
+from finger_tap.optim import Solution, SolveSettings, optimize
+from finger_tap.optim.case_metrics import case_record
+from finger_tap.optim.guess import feedforward_guess
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def two_hz():
+    params = defaults().replace(**{"task.frequency": 2.0})
+    lines: list[str] = []
+    return params, optimize(params, progress=lines.append), lines
+
+
+def test_2hz_tracks_within_half_a_degree_with_the_extensor_doing_the_work(two_hz):
+    params, solution, _ = two_hz
+    record = case_record(params, solution, mass_scale=1.0, specific_tension=50.0)
+    assert record["rms_error_deg"] < 0.5
+    trajectory = simulate(params, solution.excitation)
+    rms = math.degrees(float(np.sqrt(np.mean((trajectory.theta - trajectory.theta_desired) ** 2))))
+    assert rms < 0.5
+    # gravity flexes the finger: the extensor holds and moves it, the flexor is nearly silent
+    assert record["mean_a_extensor"] > 3.0 * record["mean_a_flexor"]
+    assert record["max_u_flexor"] < 0.05 < record["max_u_extensor"]
+    assert solution.J < simulate(params, feedforward_guess(params)).cost
+
+
+def test_excitations_respect_the_bound_on_a_fine_grid(two_hz):
+    _, solution, _ = two_hz
+    assert solution.constraint_violation <= 1e-9
+    assert solution.excitation.bound_violation(samples=20000) <= 1e-6
+    solution.excitation.validated(order=7)
+
+
+def test_solution_contract(two_hz):
+    params, solution, lines = two_hz
+    assert isinstance(solution, Solution)
+    e = solution.excitation
+    assert e.frequency == 2.0 and e.amplitude == params.task.amplitude and e.flexor.size == 15
+    assert solution.J == pytest.approx(simulate(params, e).cost, rel=1e-9)
+    assert solution.J == pytest.approx(0.1 * solution.J1 + 0.9 * solution.J2, rel=1e-12)
+    assert solution.starts == len(solution.start_costs) >= 2
+    assert solution.J_spread == pytest.approx(max(solution.start_costs) - min(solution.start_costs))
+    metrics = solution.metrics()
+    assert {"J", "J1", "J2", "starts", "J_spread", "constraint_violation", "solve_seconds"} <= set(metrics)
+    assert all(type(v) in (int, float) for v in metrics.values())
+    assert any("global stage" in line for line in lines) and lines[-1].startswith("2 Hz: J =")
+
+
+def test_same_seed_same_optimum_and_continuation_is_used():
+    params = defaults().replace(**{"task.frequency": 4.0})
+    first = optimize(params, settings=SolveSettings.quick())
+    again = optimize(params, settings=SolveSettings.quick())
+    assert again.J == first.J
+    np.testing.assert_array_equal(again.excitation.extensor, first.excitation.extensor)
+    continued = optimize(params, settings=SolveSettings.quick(), initial=first.excitation)
+    assert continued.J <= first.J * (1 + 1e-9)

@@ -1,0 +1,30 @@
+"""`finger-tap study --quick`: the whole pipeline end to end, as CI runs it (under 5 minutes)."""
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+def test_quick_study_end_to_end(tmp_path):
+    exe = shutil.which("finger-tap", path=str(Path(sys.executable).parent)) or "finger-tap"
+    start = time.perf_counter()
+    res = subprocess.run([exe, "study", "--quick", "--out", str(tmp_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert time.perf_counter() - start < 300
+    assert "[1/10] sweep 2 Hz" in res.stdout and "left" in res.stdout
+    doc = json.loads((tmp_path / "study.json").read_text())
+    assert [r["frequency"] for r in doc["sweep"]] == [2.0, 4.0, 6.0, 7.0]
+    two = doc["sweep"][0]
+    assert two["rms_error_deg"] < 0.5 and two["mean_a_extensor"] > 3 * two["mean_a_flexor"]
+    assert all(r["constraint_violation"] <= 1e-9 for g in ("sweep", "small_amplitude") for r in doc[g])
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "Maximum tapping frequency" in report and "mass_sensitivity.png" in report
+    assert len(list(tmp_path.glob("*.png"))) == 4 + 4  # Fig. 2 per frequency, Figs. 4-6, mass

@@ -1,0 +1,86 @@
+"""study.json: the schema of issue 3, atomic incremental writes, and resuming after an interruption."""
+
+import json
+
+import pytest
+
+from finger_tap.model import defaults
+from finger_tap.optim import SolveSettings
+from finger_tap.optim.study import GROUPS, StudyPlan, run_cases
+from finger_tap.optim.study_outputs import finish
+
+RECORD_KEYS = {"frequency", "amplitude", "mass_scale", "specific_tension", "J", "J1", "J2", "tracking_share",
+               "max_u_flexor", "max_u_extensor", "mean_a_flexor", "mean_a_extensor", "max_fiber_speed",
+               "rms_error_deg", "amplitude_ratio", "constraint_violation", "solve_seconds", "starts", "J_spread",
+               "coefficients"}
+TINY = SolveSettings(starts=1, global_evaluations=14, sqp_iterations=3, sqp_rounds=1)
+
+
+def tiny_plan():
+    return StudyPlan(frequencies=(3.0, 5.0), small_amplitude_frequencies=(5.0,), tension_frequencies=(5.0,),
+                     tensions=(50.0, 70.0), amplitude=0.31, small_amplitude_fraction=0.25, quick=True,
+                     settings=TINY)
+
+
+class Interrupt:
+    """A progress sink that raises KeyboardInterrupt (Ctrl-C) when the n-th case starts."""
+
+    def __init__(self, at_case: int):
+        self.at_case = at_case
+        self.lines: list[str] = []
+
+    def __call__(self, line: str) -> None:
+        self.lines.append(line)
+        if line.startswith(f"[{self.at_case}/"):
+            raise KeyboardInterrupt
+
+
+@pytest.mark.slow
+def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
+    path = tmp_path / "study.json"
+    base = defaults()
+    with pytest.raises(KeyboardInterrupt):
+        run_cases(base, tiny_plan(), path, Interrupt(at_case=3))
+    partial = json.loads(path.read_text())
+    assert [r["frequency"] for r in partial["sweep"]] == [3.0, 5.0]
+    assert partial["mass_50"] == [] and not (tmp_path / "study.json.tmp").exists()
+
+    sink = Interrupt(at_case=99)
+    doc = run_cases(base, tiny_plan(), path, sink)
+    assert sink.lines[0].startswith("resuming") and "2 of 6 cases already done" in sink.lines[0]
+    assert sink.lines[1].startswith("[3/6] mass_50 2 Hz")
+    assert doc["sweep"] == partial["sweep"]  # not re-solved
+    assert "left" in sink.lines[3]  # time estimate once a case has been timed
+
+    finish(base, doc, tmp_path, sink)
+    final = json.loads(path.read_text())
+    assert set(GROUPS) <= set(final)
+    for group in GROUPS:
+        assert final[group], group
+        for record in final[group]:
+            assert set(record) == RECORD_KEYS
+            assert len(record["coefficients"]["flexor"]) == 15 == len(record["coefficients"]["extensor"])
+            assert record["constraint_violation"] <= 1e-9
+    assert final["mass_50"][0]["mass_scale"] == 0.5
+    assert final["small_amplitude"][0]["amplitude"] == pytest.approx(0.0775)
+    assert sorted(r["specific_tension"] for r in final["specific_tension"]) == [50.0, 70.0]
+    points = final["frequency_response"]["operating_points"]
+    assert len(points) >= 3 and {"c": 0.5, "A": 0.5} in [{"c": p["c"], "A": p["A"]} for p in points]
+    for p in points:
+        assert {"c", "A", "frequencies", "gain", "phase_deg", "bandwidth_3db_hz", "attenuation_6hz_db"} <= set(p)
+    criteria = final["max_tapping_frequency"]
+    assert {"unsaturated_excitation", "tracking_error", "j2_knee"} <= set(criteria)
+    assert all({"definition", "value"} <= set(v) for v in criteria.values())
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "| claim | paper | finger_tap | verdict |" in report
+    for png in ("fig2_3Hz.png", "fig4_costs.png", "fig5_frequency_response.png", "fig6_force_length_velocity.png"):
+        assert (tmp_path / png).stat().st_size > 10_000 and f"({png})" in report
+
+
+def test_a_different_plan_starts_afresh(tmp_path):
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps({"plan": {"quick": False}, "sweep": [{"frequency": 2.0}]}))
+    from finger_tap.optim.study import load_results
+
+    doc = load_results(path, tiny_plan())
+    assert doc["sweep"] == [] and doc["plan"] == tiny_plan().describe()
