@@ -2,6 +2,11 @@
 
 u is linear in the linear-form coefficients, u(t_j) = B(t_j) c, so the bound is a
 set of linear inequalities on a grid over one period (the series is periodic).
+The optimizer keeps u >= a_min rather than u >= 0: the model clamps u to [a_min, 1]
+wherever it is used, so any u below a_min acts exactly as a_min, J is flat there and
+its gradient zero, and a muscle whose excitation sank below a_min could never be
+recruited again (the trap that left the flexor silent at 2.5 Hz with 1.2 deg error).
+u >= a_min costs nothing and satisfies 0 <= u <= 1 a fortiori.
 Coefficient arrays here are (..., 2, 2K + 1), rows flexor and extensor.
 """
 
@@ -32,10 +37,10 @@ def bound_violation(linear: np.ndarray, basis: np.ndarray) -> float:
     return float(max(0.0, -u.min(), u.max() - 1.0))
 
 
-def repair(linear: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
-    """Coefficients mapped affinely, per muscle, so u stays in [margin, 1 - margin] on the fine grid.
+def repair(linear: np.ndarray, order: int, lower: float = 0.0) -> np.ndarray:
+    """Coefficients mapped affinely, per muscle, so u stays in [lower, 1] on the fine grid.
 
-    Each muscle's range [lo, hi] is mapped onto [max(lo, margin), min(hi, 1 - margin)]:
+    Each muscle's range [lo, hi] is mapped onto [max(lo, lower), min(hi, 1)]:
     a feasible muscle is unchanged; otherwise the oscillating part is scaled down and
     the mean shifted, which keeps the waveform's shape. Works on (..., 2, 2K + 1).
     """
@@ -43,8 +48,8 @@ def repair(linear: np.ndarray, order: int, margin: float = 0.0) -> np.ndarray:
     basis = period_grid(order, FINE_FACTOR)
     u = np.einsum("sk,...k->...s", basis, linear)
     lo, hi = u.min(axis=-1), u.max(axis=-1)
-    new_lo = np.clip(lo, margin, 1.0 - margin)
-    new_hi = np.clip(hi, new_lo, 1.0 - margin)
+    new_lo = np.clip(lo, lower, 1.0)
+    new_hi = np.clip(hi, new_lo, 1.0)
     span = hi - lo
     scale = np.where(span > 1e-12, (new_hi - new_lo) / np.where(span > 1e-12, span, 1.0), 0.0)
     mean = 0.5 * linear[..., 0]

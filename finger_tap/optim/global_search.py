@@ -9,7 +9,7 @@ continuous variables, searches those six numbers
     u_m(t) -> mean_m + offset_m + gain_m (u_m(t - delay_m tau_d) - mean_m),
 
 applied exactly in the linear form (a delay rotates harmonic n by 2 pi n delay),
-each candidate repaired onto 0 <= u <= 1 (:func:`repair`) and penalized by how far
+each candidate repaired onto a_min <= u <= 1 (:func:`repair`) and penalized by how far
 the repair moved it. Every generation is one simulator batch. (CMA-ES directly on
 the 30 coefficients made no progress within the same budget: see docs/OPTIMIZATION.md.)
 """
@@ -65,7 +65,7 @@ def cma_search(objective: Objective, origin: np.ndarray, *, evaluations: int, se
     while not es.stop():
         shape = np.asarray(es.ask())
         x = shaped(linear, shape)
-        feasible = repair(x, order)
+        feasible = repair(x, order, objective.lower)
         J = objective.costs(feasible.reshape(len(shape), -1))
         penalty = PENALTY * np.sum((x - feasible) ** 2, axis=(1, 2))
         es.tell(list(shape), list(J + penalty))

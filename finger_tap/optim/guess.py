@@ -49,7 +49,8 @@ def feedforward_guess(params: Parameters) -> Excitation:
     ])
     basis = fourier_basis(f, t, task.fourier_order)
     linear, *_ = np.linalg.lstsq(basis, excitation, rcond=None)
-    return Excitation.from_linear(f, repair(linear.T, task.fourier_order), task.amplitude)
+    return Excitation.from_linear(f, repair(linear.T, task.fourier_order, params.muscle.minimum_activation),
+                                  task.amplitude)
 
 
 def _excitation(params: Parameters, base: int, force: np.ndarray, theta: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -4,8 +4,9 @@ Each round rescales at the current point (:mod:`finger_tap.optim.scaling`) and r
 SLSQP in the scaled coordinates z, with forward-difference gradients along them (one
 batch of 31 simulations; forward differences in the raw coefficients were measured
 30 % wrong near the optimum, the curvature being about 1e5 along the stiffest
-direction, but in z it is about 1) and the bound 0 <= u <= 1 as linear
-inequalities on the period grid. A fresh scaling each round restarts the quasi-Newton matrix from a good
+direction, but in z it is about 1) and the bound a_min <= u <= 1 as linear
+inequalities on the period grid (see :mod:`finger_tap.optim.feasibility` for a_min).
+A fresh scaling each round restarts the quasi-Newton matrix from a good
 approximation instead of letting BFGS learn ten decades of curvature.
 """
 
@@ -57,7 +58,7 @@ class LocalSearch:
         if gain > 0 or self._violated:  # after new constraints, feasibility comes first
             self.x, self.J = candidate, J_new
         u = self.check @ self.x
-        violated = (u < -VIOLATION) | (u > 1.0 + VIOLATION)
+        violated = (u < self.objective.lower - VIOLATION) | (u > 1.0 + VIOLATION)
         self._violated = bool(violated.any())
         self.constraints = np.vstack([self.constraints, self.check[violated]])
         last = self.rounds_run >= self.rounds + self._extra
@@ -78,7 +79,7 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, i
     GS = constraints @ scaling.matrix
     u0 = constraints @ x
     bounds = [
-        {"type": "ineq", "fun": lambda z: u0 + GS @ z, "jac": lambda z: GS},
+        {"type": "ineq", "fun": lambda z: u0 - objective.lower + GS @ z, "jac": lambda z: GS},
         {"type": "ineq", "fun": lambda z: 1.0 - u0 - GS @ z, "jac": lambda z: -GS},
     ]
     res = minimize(

@@ -53,6 +53,8 @@ class Objective:
         self.size = 2 * self.n_coefficients
         self.cancel = cancel
         self.simulations = 0
+        #: Lowest excitation the optimizer uses: a_min (below it u acts as a_min; see feasibility).
+        self.lower = params.muscle.minimum_activation
         grid = self.simulator.grid
         weights = np.full(grid.n_steps + 1, grid.step / grid.t_end)
         weights[[0, -1]] *= 0.5
