@@ -27,11 +27,16 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 _DOMAINS = itertools.count(150 + os.getpid() % 40)
 
 
+def ros_environment(tmp_path: Path) -> dict[str, str]:
+    """Environment of a private DDS domain on localhost (and Rerun settings under ``tmp_path``)."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                PYTHONUNBUFFERED="1", XDG_CONFIG_HOME=str(tmp_path / "xdg"), XDG_DATA_HOME=str(tmp_path / "xdg"))
+
+
 @pytest.fixture
 def env(tmp_path) -> dict[str, str]:
     """A private DDS domain on localhost for one test."""
-    return dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                PYTHONUNBUFFERED="1", XDG_CONFIG_HOME=str(tmp_path / "xdg"), XDG_DATA_HOME=str(tmp_path / "xdg"))
+    return ros_environment(tmp_path)
 
 
 @contextmanager

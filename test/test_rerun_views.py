@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_recorder import process, published, publisher, recorder, ros_environment, stop
 
 from finger_tap.io.mcap_bag import read_bag
 from finger_tap.io.rerun_views import PLOTS, LiveStream, recording, save_rrds
@@ -219,27 +220,77 @@ def line_shares(png: Path) -> dict[str, float]:
     return {name: float(saturated[r, c].mean()) for name, (r, c) in regions(rgb.shape[1], rgb.shape[0]).items()}
 
 
+def screenshot(source: str, png: Path, timeout: float = 240.0) -> dict[str, float]:
+    """Open ``source`` (an .rrd path or a gRPC URL) in Rerun's native viewer, headless on Mesa's software
+    Vulkan (lavapipe), bound to 127.0.0.1; returns the line shares of the last screenshot, kept at ``png``.
+
+    Views fill in a few frames after the data has arrived, so screenshots are taken (through the
+    viewer's control API) until every view shows lines or ``timeout`` s pass.
+    """
+    from rerun.experimental import ViewerClient
+
+    port = free_port()
+    env = dict(os.environ, WGPU_BACKEND="vulkan", RUST_LOG="error")
+    viewer = subprocess.Popen([RERUN, "--headless", "--bind", "127.0.0.1", "--port", str(port),
+                               "--window-size", "1600x1000"], env=env, start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            try:
+                client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+                client.get_state()
+                break
+            except Exception:  # not listening yet
+                assert time.monotonic() < deadline and viewer.poll() is None, "headless viewer did not start"
+                time.sleep(0.2)
+        client.open(source)
+        while True:
+            png.write_bytes(client.take_screenshot())
+            shares = line_shares(png)
+            if min(shares.values()) > MIN_SHARE or time.monotonic() > deadline:
+                return shares
+            time.sleep(0.5)
+    finally:
+        os.killpg(viewer.pid, signal.SIGKILL)
+        viewer.wait(timeout=30)
+
+
+#: Share of line-coloured pixels every view must reach (an empty or loading view has 0).
+MIN_SHARE = 0.002
+
+
 @pytest.mark.slow
 def test_headless_screenshot_shows_lines_in_every_view(bag_path, tmp_path):
-    """Render the replay in Rerun's native viewer, headless on Mesa's software Vulkan (lavapipe).
+    """The replay of a recording, rendered: lines in each plot and the finger in the 3D view.
 
-    The viewer may shoot before it has ingested the file (a loading view, no lines): such a shot is
-    retried; views that stay empty fail. The PNG is kept in test-artifacts/.
+    The PNG is kept as test-artifacts/replay_screenshot.png.
     """
     rrd = tmp_path / "replay.rrd"
     assert finger_tap("replay", str(bag_path), "--save", str(rrd)).returncode == 0
     ARTIFACTS.mkdir(exist_ok=True)
-    png = ARTIFACTS / "replay_screenshot.png"
-    env = dict(os.environ, WGPU_BACKEND="vulkan", RUST_LOG="error")  # no notification toasts over the plots
-    for _attempt in range(4):
-        png.unlink(missing_ok=True)
-        subprocess.run([RERUN, str(rrd), "--headless", "--bind", "127.0.0.1", "--port", str(free_port()),
-                        "--screenshot-to", str(png), "--window-size", "1600x1000"],
-                       env=env, capture_output=True, timeout=300, check=True)
-        shares = line_shares(png)
-        if min(shares.values()) > 0.002:
-            break
-    assert min(shares.values()) > 0.002, shares
+    shares = screenshot(str(rrd), ARTIFACTS / "replay_screenshot.png")
+    assert min(shares.values()) > MIN_SHARE, shares
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
+    """``bringup --rerun``'s path: the recorder streams to a gRPC proxy; a viewer connecting later shows it all.
+
+    The PNG is kept as test-artifacts/live_screenshot.png.
+    """
+    env = ros_environment(tmp_path)
+    port = free_port()
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    proxy = [RERUN, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
+    with process(proxy, env), process(recorder(tmp_path / "live.mcap", "rerun:=true", f"rerun_url:={url}"),
+                                      env) as rec, process(publisher(1.0), env) as pub:
+        published(pub)
+        stop(rec, signal.SIGINT)
+        ARTIFACTS.mkdir(exist_ok=True)
+        shares = screenshot(url, ARTIFACTS / "live_screenshot.png")
+    assert min(shares.values()) > MIN_SHARE, shares
 
 
 def test_study_views_one_recording_per_case(tmp_path):

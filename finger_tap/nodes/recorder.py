@@ -149,7 +149,8 @@ class Recorder(Node):
             self.bag.close()
             written = self.bag.counts()
         for topic in sorted(self.received):
-            print(f"recorder: {topic}: received {self.received[topic]}, written {written.get(topic, 0)}", flush=True)
+            line = f"recorder: {topic}: received {self.received[topic]}"
+            print(line + (f", written {written.get(topic, 0)}" if self.bag is not None else ""), flush=True)
         if self.bag is not None:
             print(f"recorder: {sum(written.values())} messages -> {self.bag.path}", flush=True)
 
