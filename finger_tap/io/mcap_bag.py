@@ -86,12 +86,11 @@ def _field_types(text: str, package: str) -> list[str]:
     found = set()
     for line in text.splitlines():
         tokens = line.split("#", 1)[0].split()
-        if len(tokens) < 2 or "=" in tokens[0]:
+        if len(tokens) < 2:
             continue
-        base = re.sub(r"(\[[^\]]*\]|<=\d+)+$", "", tokens[0])
-        if base in _PRIMITIVES or re.sub(r"<=\d+$", "", base) in _PRIMITIVES:
-            continue
-        found.add(base if "/" in base else f"{package}/{base}")
+        base = re.sub(r"(\[[^\]]*\]|<=\d+)+$", "", tokens[0])  # drop array and string bounds
+        if base not in _PRIMITIVES:
+            found.add(base if "/" in base else f"{package}/{base}")
     return sorted(found)
 
 
