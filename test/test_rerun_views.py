@@ -278,19 +278,26 @@ def test_headless_screenshot_shows_lines_in_every_view(bag_path, tmp_path):
 def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
     """``bringup --rerun``'s path: the recorder streams to a gRPC proxy; a viewer connecting later shows it all.
 
-    The PNG is kept as test-artifacts/live_screenshot.png.
+    The PNG is kept as test-artifacts/live_screenshot.png. The MCAP file the recorder writes at the
+    same time converts with ``rerun mcap convert`` to one /joint_states/position scalar per message.
     """
     env = ros_environment(tmp_path)
     port = free_port()
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     proxy = [RERUN, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
-    with process(proxy, env), process(recorder(tmp_path / "live.mcap", "rerun:=true", f"rerun_url:={url}"),
-                                      env) as rec, process(publisher(1.0), env) as pub:
-        published(pub)
+    mcap = tmp_path / "live.mcap"
+    with process(proxy, env), process(recorder(mcap, "rerun:=true", f"rerun_url:={url}"), env) as rec, \
+            process(publisher(1.0), env) as pub:
+        counts = published(pub)
         stop(rec, signal.SIGINT)
         ARTIFACTS.mkdir(exist_ok=True)
         shares = screenshot(url, ARTIFACTS / "live_screenshot.png")
     assert min(shares.values()) > MIN_SHARE, shares
+    # the file recorded alongside, through Rerun's own MCAP import
+    rrd = tmp_path / "converted.rrd"
+    rerun("mcap", "convert", str(mcap), "-o", str(rrd))
+    verify(rrd)
+    assert rows_per_entity(rrd)["/joint_states/position"] == counts["joint_states"]
 
 
 def test_study_views_one_recording_per_case(tmp_path):
