@@ -62,4 +62,4 @@ def test_same_seed_same_optimum_and_continuation_is_used():
     assert again.J == first.J
     np.testing.assert_array_equal(again.excitation.extensor, first.excitation.extensor)
     continued = optimize(params, settings=SolveSettings.quick(), initial=first.excitation)
-    assert continued.J <= first.J * (1 + 1e-9)
+    assert continued.J <= first.J * (1 + 1e-9)  # the continuation is a start: never worse

@@ -2,11 +2,11 @@
 
 u is linear in the linear-form coefficients, u(t_j) = B(t_j) c, so the bound is a
 set of linear inequalities on a grid over one period (the series is periodic).
-The optimizer keeps u >= a_min rather than u >= 0: the model clamps u to [a_min, 1]
-wherever it is used, so any u below a_min acts exactly as a_min, J is flat there and
-its gradient zero, and a muscle whose excitation sank below a_min could never be
-recruited again (the trap that left the flexor silent at 2.5 Hz with 1.2 deg error).
-u >= a_min costs nothing and satisfies 0 <= u <= 1 a fortiori.
+The model clamps u to [a_min, 1] wherever it is used, so u below a_min acts exactly
+as a_min: J is flat there and its gradient zero, and a muscle whose excitation sank
+below a_min could never be recruited again (the trap that left the flexor silent at
+2.5 Hz with 1.2 deg error). The global stage and the local stage's first phase
+therefore keep u >= a_min (``lower``); the last phase relaxes it to u >= 0.
 Coefficient arrays here are (..., 2, 2K + 1), rows flexor and extensor.
 """
 

@@ -3,8 +3,9 @@
 Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
 
 1. candidates: the inverse-dynamics feed-forward guess and, if given, the caller's
-   initial excitation (continuation from a neighbouring frequency), both repaired
-   onto a_min <= u <= 1 (below a_min u acts as a_min: see feasibility);
+   initial excitation (continuation from a neighbouring frequency), repaired onto
+   the bound (the guess onto a_min <= u <= 1: below a_min u acts as a_min, see
+   feasibility);
 2. global stage: CMA-ES on the offset, gain and delay of each muscle's waveform of
    the better candidate (:mod:`finger_tap.optim.global_search`);
 3. local stage: scaled SLSQP (:mod:`finger_tap.optim.local`) from the ``starts``
@@ -108,7 +109,7 @@ def optimize(params: Parameters, *, settings: SolveSettings | None = None, initi
             from finger_tap.errors import InputError
 
             raise InputError(f"initial excitation has order {initial.order}, task.fourier_order is {order}")
-        pool.append(repair(initial.linear, order, objective.lower).ravel())
+        pool.append(repair(initial.linear, order).ravel())
     costs = objective.costs(np.array(pool))
     origin = pool[int(np.argmin(costs))]
     say(f"initial guess J = {costs.min():.6g}")
@@ -127,15 +128,15 @@ def optimize(params: Parameters, *, settings: SolveSettings | None = None, initi
         for k, search in enumerate(searches):
             if not search.done:
                 say(f"start {k + 1}/{len(searches)}: {search.round()}")
-        leader = min(s.J for s in searches)
+        leader = min(s.best_J for s in searches)
         for k, search in enumerate(searches):
-            if not search.done and search.J > (1.0 + settings.race_margin) * leader:
+            if not search.done and search.best_J > (1.0 + settings.race_margin) * leader:
                 search.stop()
-                say(f"start {k + 1}/{len(searches)}: raced out at J = {search.J:.6g}")
-    best = min(searches, key=lambda s: s.J)
-    x = repair(best.x.reshape(2, -1), order)  # onto [0, 1]: only a (rare) overshoot above 1 moves it
+                say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
+    best = min(searches, key=lambda s: s.best_J)
+    x = repair(best.best_x.reshape(2, -1), order)  # onto [0, 1]: only a (rare) overshoot above 1 moves it
     J1, J2, J = (float(v[0]) for v in objective.terms(x.ravel()))
-    start_costs = tuple(s.J for s in searches)
+    start_costs = tuple(s.best_J for s in searches)
     solution = Solution(
         excitation=Excitation.from_linear(task.frequency, x, task.amplitude),
         J=J, J1=J1, J2=J2, starts=len(searches), J_spread=max(start_costs) - min(start_costs),
