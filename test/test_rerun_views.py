@@ -312,3 +312,14 @@ def test_study_views_one_recording_per_case(tmp_path):
     verify(rrd)
     printed = rerun("rrd", "print", str(rrd))
     assert all(name in printed for name in runs)
+
+
+def test_wall_clock_stamps_count_from_the_first_joint_state(tmp_path):
+    """A simulator paced on the wall clock (no /clock) stamps epoch times: sim_time starts at 0."""
+    traj, params = trajectory(rate=1000.0, duration=0.5)
+    path = tmp_path / "wall.mcap"
+    write_bag(path, Samples(traj, params, epoch=1.8e9))
+    run = run_from_topics(read_bag(path).topics)
+    np.testing.assert_allclose(run.t, traj.t, atol=1e-6)
+    np.testing.assert_allclose(run.t_muscle, traj.t, atol=1e-6)
+    np.testing.assert_allclose(run.t_desired, traj.t, atol=1e-6)

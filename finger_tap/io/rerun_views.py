@@ -28,7 +28,7 @@ import rerun.blueprint as rrb
 
 from finger_tap.errors import InputError
 from finger_tap.io.mcap_bag import TopicMessages, message_definition
-from finger_tap.io.runs import RunData, run_from_topics
+from finger_tap.io.runs import RunData, TimeBase, run_from_topics
 
 APPLICATION_ID = "finger_tap"
 TIMELINE = "sim_time"
@@ -219,7 +219,7 @@ class LiveStream:
         rec.send_blueprint(blueprint())
         log_styles(rec)
         self._topics: dict[str, TopicMessages] = {}
-        self._offset: float | None = None
+        self._time_base: TimeBase | None = None
 
     @classmethod
     def connect(cls, url: str) -> LiveStream:
@@ -242,9 +242,9 @@ class LiveStream:
         """Send the buffered batch, if any, and start a new one."""
         if not any(len(t) for t in self._topics.values()):
             return
-        run = run_from_topics(self._topics, self._offset)
-        if run.t.size:
-            self._offset = run.clock_offset
+        run = run_from_topics(self._topics, self._time_base)
+        if run.t.size:  # fixed by the first batch with joint_states
+            self._time_base = run.time_base
         send_run(run, self.rec)
         for topic in self._topics.values():
             topic.log_times.clear()

@@ -2,9 +2,10 @@
 
 :class:`RunData` is what every view logs (``finger_tap.io.rerun_views``), whatever the source:
 an MCAP recording, a live stream of serialized messages, ``simulate``'s or ``study``'s trajectories.
-Times are on the simulation-time axis, s: joint topics use their header stamps; the array topics
-(no header) use their log times, shifted by the median offset between the joint_states log times
-and stamps (zero when the recorder ran with ``use_sim_time``; the wall-clock start otherwise).
+Times are on the simulation-time axis, s (:class:`TimeBase`): joint topics use their header
+stamps; the array topics (no header) use their log times, shifted by the median offset between
+the joint_states log times and stamps (zero when the recorder ran with ``use_sim_time``). Stamps
+on the wall clock (a simulator paced without ``/clock``) count from the first joint_states stamp.
 """
 
 from __future__ import annotations
@@ -51,13 +52,36 @@ class RunData:
     tendon_force: np.ndarray = field(default_factory=_pairs)  #: N, (n, 2)
     t_cost: np.ndarray = field(default_factory=_samples)  #: s
     cost: np.ndarray = field(default_factory=_triples)  #: J1, J2, J, (n, 3)
-    clock_offset: float = 0.0  #: s subtracted from log times to reach simulation time
+    time_base: TimeBase | None = None  #: how recorded times were mapped (None: offline run)
 
     def activation_at(self, t: np.ndarray) -> np.ndarray:
         """(len(t), 2) activations interpolated at times t (s); zeros without muscle samples."""
         if self.t_muscle.size == 0:
             return np.zeros((np.size(t), 2))
         return np.column_stack([np.interp(t, self.t_muscle, self.activation[:, k]) for k in range(2)])
+
+
+#: Stamps after this many seconds since the epoch (2001-09-09) are wall-clock times, not simulation time.
+WALL_CLOCK_AFTER = 1e9
+
+
+@dataclass(frozen=True)
+class TimeBase:
+    """Recorded times to the sim_time axis (s): t = stamp - stamp_origin = log time - log_origin."""
+
+    stamp_origin: float = 0.0  #: s
+    log_origin: float = 0.0  #: s
+
+    @classmethod
+    def estimate(cls, stamps: np.ndarray, log_times: np.ndarray) -> TimeBase:
+        """From joint_states stamps and log times (s): median log-minus-stamp offset; wall stamps from 0."""
+        origin = float(stamps[0]) if stamps[0] > WALL_CLOCK_AFTER else 0.0
+        return cls(origin, float(np.median(log_times - stamps)) + origin)
+
+    @classmethod
+    def of_log_times(cls, first_log_time: float) -> TimeBase:
+        """Without joint_states: log times (s) as they are, or from the first one if on the wall clock."""
+        return cls(0.0, first_log_time if first_log_time > WALL_CLOCK_AFTER else 0.0)
 
 
 def running_cost(traj: Trajectory, params: Parameters) -> np.ndarray:
@@ -122,34 +146,36 @@ def _stamped(topic: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return stamps, topic.log_time_array() * 1e-9, c["position[0]"]
 
 
-def run_from_topics(topics: Mapping[str, TopicMessages], clock_offset: float | None = None) -> RunData:
+def run_from_topics(topics: Mapping[str, TopicMessages], time_base: TimeBase | None = None) -> RunData:
     """The views of recorded (or live-buffered) finger_tap topics.
 
-    ``clock_offset`` (s) maps log times to simulation time; None estimates it from joint_states.
+    ``time_base`` maps recorded times to the sim_time axis; None estimates it (:class:`TimeBase`).
     Missing topics give empty columns.
     """
     fields: dict[str, np.ndarray] = {}
     joints = _find(topics, "joint_states")
     if joints is not None:
         stamps, logged, fields["theta"] = _stamped(joints)
-        fields["t"] = stamps
-        if clock_offset is None:
-            clock_offset = float(np.median(logged - stamps))
-    clock_offset = 0.0 if clock_offset is None else clock_offset
+        time_base = time_base or TimeBase.estimate(stamps, logged)
+        fields["t"] = stamps - time_base.stamp_origin
+    if time_base is None:
+        first = min((t.log_times[0] for t in topics.values() if len(t)), default=0)
+        time_base = TimeBase.of_log_times(first * 1e-9)
     desired = _find(topics, "desired_joint_states")
     if desired is not None:
-        fields["t_desired"], _, fields["theta_desired"] = _stamped(desired)
+        stamps, _, fields["theta_desired"] = _stamped(desired)
+        fields["t_desired"] = stamps - time_base.stamp_origin
     muscles = _find(topics, "muscle_states")
     if muscles is not None:
         c = muscles.columns([f"data[{k}]" for k in range(2 * len(MUSCLE_STATE_FIELDS))])
         table = np.column_stack(list(c.values())).reshape(-1, 2, len(MUSCLE_STATE_FIELDS))
-        fields["t_muscle"] = muscles.log_time_array() * 1e-9 - clock_offset
+        fields["t_muscle"] = muscles.log_time_array() * 1e-9 - time_base.log_origin
         for k, name in enumerate(MUSCLE_STATE_FIELDS):
             if name != "fiber_length":
                 fields[name] = table[:, :, k]
     cost = _find(topics, "tracking_cost")
     if cost is not None:
         c = cost.columns(["data[0]", "data[1]", "data[2]"])
-        fields["t_cost"] = cost.log_time_array() * 1e-9 - clock_offset
+        fields["t_cost"] = cost.log_time_array() * 1e-9 - time_base.log_origin
         fields["cost"] = np.column_stack(list(c.values()))
-    return RunData(clock_offset=clock_offset, **fields)
+    return RunData(time_base=time_base, **fields)

@@ -76,13 +76,16 @@ TYPES = {"joint_states": JointState, "desired_joint_states": JointState, "/clock
 class Samples:
     """The messages of each sample of a :class:`Trajectory` (times = simulation time)."""
 
-    def __init__(self, traj: Trajectory, params: Parameters, topics: Sequence[str] = ALL_TOPICS) -> None:
+    def __init__(self, traj: Trajectory, params: Parameters, topics: Sequence[str] = ALL_TOPICS,
+                 epoch: float = 0.0) -> None:
+        """``epoch`` (s) is added to every stamp (and :func:`write_bag` log time): a run on the wall clock."""
         unknown = set(topics) - set(ALL_TOPICS)
         if unknown:
             raise ValueError(f"unknown topics {sorted(unknown)}; choose from {ALL_TOPICS}")
         self.traj = traj
         self.topics = tuple(topics)
         self.cost = running_cost(traj, params)
+        self.epoch = epoch
 
     def __len__(self) -> int:
         return self.traj.t.size
@@ -94,7 +97,7 @@ class Samples:
     def row(self, i: int) -> list[tuple[str, object]]:
         """(topic, message) of sample ``i`` for every selected topic due at this sample."""
         tr = self.traj
-        t = stamp(tr.t[i])
+        t = stamp(self.epoch + tr.t[i])
         js = JointState(name=["mcp"], position=[float(tr.theta[i])], velocity=[float(tr.omega[i])],
                         effort=[float(tr.muscle_torque[i])])
         js.header.stamp = t
@@ -126,7 +129,7 @@ def write_bag(path: str | Path, samples: Samples, chunk_size: int = DEFAULT_CHUN
         if "excitation_coefficients" in samples.topics:
             bag.write("/excitation_coefficients", serialize_message(samples.coefficients()), 0)
         for i in range(len(samples)):
-            log_time = round(samples.traj.t[i] * 1e9)
+            log_time = round((samples.epoch + samples.traj.t[i]) * 1e9)
             for name, msg in samples.row(i):
                 bag.write(resolve(name), serialize_message(msg), log_time)
         return bag.counts()
