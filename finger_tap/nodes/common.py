@@ -1,0 +1,102 @@
+"""What every finger_tap node shares: model parameters, QoS, draining subscriptions, and ``main``.
+
+Model parameters are declared with their dotted names (``finger.inertia``, ...) and turned
+into :class:`~finger_tap.model.Parameters` by the model's own ``from_dict``, so a node
+validates exactly as the CLI does; an invalid value ends the node with one error line
+and exit status 2 instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+
+from finger_tap.errors import InputError
+from finger_tap.model.parameters import SCHEMA, ParameterError, Parameters, from_dict
+from finger_tap.ros.messages import Rejections
+
+#: 1 kHz streams (muscle_excitation, joint_states, ...): reliable, deep enough for a lockstep window.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: excitation_coefficients: the last set is kept for late subscribers.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Sections of the model parameters (the first part of their dotted names).
+MODEL_SECTIONS = frozenset(name.split(".", 1)[0] for name in SCHEMA)
+
+M = TypeVar("M")
+
+
+class FingerTapNode(Node):
+    """A Node that reads the model parameters and counts rejected messages (:attr:`rejections`)."""
+
+    def __init__(self, name: str, **kwargs: Any):
+        super().__init__(name, **kwargs)
+        self.rejections = Rejections(self.get_logger())
+        self.params = self._model_parameters()
+
+    def _model_parameters(self) -> Parameters:
+        """Declare every model parameter (read-only, int or double) and validate them together."""
+        source = f"node '{self.get_name()}'"
+        unknown = sorted(n for n in self._parameter_overrides
+                         if n.split(".", 1)[0] in MODEL_SECTIONS and n not in SCHEMA)
+        if unknown:
+            raise ParameterError(f"{source}: unknown parameter '{unknown[0]}' (known: {', '.join(sorted(SCHEMA))})")
+        descriptor = ParameterDescriptor(read_only=True, dynamic_typing=True)
+        values = {name: self.declare_parameter(name, spec.default, descriptor).value for name, spec in SCHEMA.items()}
+        return from_dict(values, source)
+
+    def declare(self, name: str, default: Any, description: str, read_only: bool = True) -> Any:
+        """Declare one node parameter and return its value (``description`` should give the unit)."""
+        descriptor = ParameterDescriptor(description=description, read_only=read_only)
+        return self.declare_parameter(name, default, descriptor).value
+
+    def drain(self, subscription: Subscription, first: M, handle: Callable[[M], None]) -> None:
+        """Handle ``first`` and then every message already waiting on ``subscription``, in order.
+
+        One executor wake-up then serves a burst (a lockstep window) instead of one message,
+        which is what makes 1 kHz streams affordable in Python.
+        """
+        handle(first)
+        with subscription.handle:
+            while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+                handle(taken[0])
+
+    def close(self) -> None:
+        """Log the rejected-message count; subclasses stop their workers here too."""
+        self.get_logger().info(self.rejections.summary())
+
+
+def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM (exit 0); bad parameters give one error line and exit 2."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node: FingerTapNode | None = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = factory()
+        executor.add_node(node)
+        executor.spin()
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the executor was taking a message: a normal stop
+    finally:
+        if node is not None:
+            node.close()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,247 @@
+"""``simulator``: integrates the finger under the zero-order hold of ``muscle_excitation``.
+
+Commands are applied in the order received, one per command interval of 1/``command_rate``
+s (the generator's ``rate``), each held for that interval: the hold follows the sample
+sequence, not the arrival times, so transport latency and executor jitter do not distort
+the motion. Each interval is integrated with ``rk4_step`` in equal substeps no longer than
+``simulation.time_step``. ``joint_states`` (position, velocity, effort = net muscle torque
+r_f F_f - r_e F_e in N m, stamp = simulation time) and ``muscle_states`` are published every
+1/``publish_rate`` s of simulation time, in batches per wake-up.
+
+Simulation time waits at one command interval until the first command arrives; the motion
+then starts there from the MODEL.md initial state for that command. With ``publish_clock``
+and the generator on sim time, the generator's first sample is then stamped with the same
+time, so ``joint_states`` and ``desired_joint_states`` share one time line.
+
+``real_time_factor`` > 0 paces ``/clock`` against the wall clock with one timer at
+``tick_rate`` that catches up on what is due; physics follows as the commands for it come
+in, and holds the last command only when none has come for ``STALE_COMMAND`` s (the
+generator is gone). ``real_time_factor`` 0 runs in lockstep: physics advances only by the
+commands it receives, and ``/clock`` moves on by ``lockstep_window`` whenever every command
+up to it has been used, so the generator sends a window of commands per exchange.
+``~/reset`` (std_srvs/Trigger) restarts from the initial state at the current time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from finger_tap.model.dynamics import rk4_step
+from finger_tap.model.parameters import ParameterError
+from finger_tap.model.simulation import initial_state, muscle_outputs
+from finger_tap.nodes.common import STREAM_QOS, FingerTapNode, main_for
+from finger_tap.ros.messages import (
+    MessageError,
+    decode_excitation,
+    joint_state_message,
+    muscle_states_message,
+    set_stamp,
+)
+
+NS = 1_000_000_000
+#: Paced mode: with no command for this long (wall, s) the last one is held and time goes on.
+STALE_COMMAND = 0.1
+#: Paced mode re-anchors to the wall clock when it falls this far behind, ns.
+MAX_LAG_NS = NS
+#: With no command for this long (wall, s), /clock is sent again (its subscribers are best effort).
+CLOCK_RETRY = 0.02
+
+
+class Simulator(FingerTapNode):
+    """The finger model as a ROS node: muscle_excitation in, joint_states, muscle_states and /clock out."""
+
+    def __init__(self, **kwargs: object):
+        super().__init__("simulator", **kwargs)
+        self.publish_rate = self._rate("publish_rate", 1000.0, "joint_states and muscle_states per simulated s, Hz")
+        self.command_rate = self._rate("command_rate", 1000.0, "muscle_excitation samples per simulated s "
+                                       "(the generator's rate), Hz; each is held for 1/command_rate")
+        self.tick_rate = self._rate("tick_rate", 1000.0, "wall-clock wake-ups per s when paced, Hz")
+        self.rtf = float(self.declare("real_time_factor", 1.0, "simulated s per wall s; 0 = lockstep"))
+        self.window_ns = round(NS * float(self.declare(
+            "lockstep_window", 0.05, "simulated s of commands the generator sends per /clock step in lockstep")))
+        self.publish_clock = bool(self.declare("publish_clock", False, "publish /clock (rosgraph_msgs/Clock)"))
+        if not (math.isfinite(self.rtf) and 0.0 <= self.rtf <= 1000.0):
+            raise ParameterError(f"node 'simulator': 'real_time_factor' must be in [0, 1000], got {self.rtf!r}")
+        self.slot_ns = round(NS / self.command_rate)
+        if self.window_ns < self.slot_ns:
+            raise ParameterError("node 'simulator': 'lockstep_window' must be at least 1/command_rate")
+        self.substeps = math.ceil(self.slot_ns / NS / self.params.simulation.time_step - 1e-9)
+        self.h = self.slot_ns / NS / self.substeps  #: s, RK4 step
+        self.publish_every = max(1, round(self.command_rate / self.publish_rate))  #: command intervals
+        self._p = self.params.packed()
+        self._warm_up()
+
+        self.queue: deque[tuple[float, float]] = deque()
+        self.u = (0.0, 0.0)  #: the held command
+        self.x: tuple[float, ...] | None = None  #: state, None until the first command
+        self.t_ns = 0  #: physics time
+        self.slots = 0
+        self.held = 0
+        self._batch: list[tuple[int, tuple[float, ...], tuple[float, float]]] = []
+        #: simulation time (/clock): one interval until the first command, then paced or lockstep
+        self.sim_ns = self.slot_ns if self.publish_clock else self.get_clock().now().nanoseconds
+        self._anchor = (self.sim_ns, time.monotonic_ns())
+        self._last_command = time.monotonic()
+
+        self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
+        self.muscle_pub = self.create_publisher(Float64MultiArray, "muscle_states", STREAM_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", 10) if self.publish_clock else None
+        self._joint_msg = joint_state_message()
+        self._muscle_msg = muscle_states_message()
+        self._clock_msg = ClockMsg()
+        self.excitation_sub = self.create_subscription(
+            Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS)
+        self.create_service(Trigger, "~/reset", self.on_reset)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.rtf > 0.0:
+            self.create_timer(1.0 / self.tick_rate, self.on_tick, clock=steady)
+        self.create_timer(CLOCK_RETRY, self.on_idle, clock=steady)
+        self._publish_clock()
+        self.get_logger().info(
+            f"{'lockstep' if self.rtf == 0 else f'real_time_factor {self.rtf:g}'}: commands every "
+            f"{self.slot_ns * 1e-6:g} ms, {self.substeps} RK4 steps of {self.h * 1e3:g} ms each, "
+            f"publishing every {self.publish_every} command(s)")
+
+    def _warm_up(self) -> None:
+        """Load the compiled model functions now, not in the first (timed) wake-up."""
+        x = initial_state(self.params, np.zeros(2))
+        muscle_outputs(self.params, np.array([rk4_step(*x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.h, self._p)]))
+
+    def _rate(self, name: str, default: float, description: str) -> float:
+        value = float(self.declare(name, default, description))
+        if not (math.isfinite(value) and 0.0 < value <= 100_000.0):
+            raise ParameterError(f"node 'simulator': '{name}' must be in (0, 1e5] Hz, got {value!r}")
+        return value
+
+    def on_excitation(self, msg: Float64MultiArray) -> None:
+        """Queue this and every waiting command, then integrate what may be integrated."""
+        self.drain(self.excitation_sub, msg, self._queue_command)
+        self._last_command = time.monotonic()
+        self._advance()
+
+    def _queue_command(self, msg: Float64MultiArray) -> None:
+        try:
+            self.queue.append(decode_excitation(msg))
+        except MessageError as exc:
+            self.rejections.reject("muscle_excitation", exc)
+            if self.x is not None:  # its interval still passes, holding the last good command
+                self.queue.append(self.u)
+
+    def _start(self) -> None:
+        """Begin the motion at the current simulation time from the initial state for the first command."""
+        self.t_ns = self.sim_ns
+        self._anchor = (self.sim_ns, time.monotonic_ns())
+        self.u = self.queue[0]
+        self.x = tuple(initial_state(self.params, np.array(self.u)))
+        self._batch.append((self.t_ns, self.x, self.u))
+        self.get_logger().info(f"motion starts at t = {self.t_ns * 1e-9:.6f} s")
+
+    def _step(self, u: tuple[float, float]) -> None:
+        """Integrate one command interval holding ``u``."""
+        self.u = u
+        uf, ue = u
+        x = self.x
+        for _ in range(self.substeps):
+            x = rk4_step(*x, uf, ue, uf, ue, uf, ue, self.h, self._p)
+        self.x = x
+        self.t_ns += self.slot_ns
+        self.slots += 1
+        if self.slots % self.publish_every == 0:
+            self._batch.append((self.t_ns, x, u))
+
+    def _advance(self) -> None:
+        """Use the queued commands (paced: up to the clock); publish; in lockstep move the clock on."""
+        if self.x is None:
+            if not self.queue:
+                return
+            self._start()
+        paced = self.rtf > 0.0
+        while self.queue and (not paced or self.t_ns <= self.sim_ns):
+            self._step(self.queue.popleft())
+        if paced and time.monotonic() - self._last_command > STALE_COMMAND:
+            while self.t_ns <= self.sim_ns - self.slot_ns:
+                self.held += 1
+                self._step(self.u)
+        self._flush()
+        if not paced and self.t_ns > self.sim_ns:
+            self.sim_ns += self.window_ns
+            self._publish_clock()
+
+    def on_tick(self) -> None:
+        """Paced mode: move simulation time on with the wall clock, then integrate what has come."""
+        now = time.monotonic_ns()
+        if self.x is not None:
+            anchor_sim, anchor_wall = self._anchor
+            target = anchor_sim + round((now - anchor_wall) * self.rtf)
+            if target - self.sim_ns > MAX_LAG_NS:  # far behind (the machine stalled): do not sprint
+                self._anchor = (self.sim_ns, now)
+                target = self.sim_ns
+            self.sim_ns = max(self.sim_ns, target)
+            self._advance()
+        self._publish_clock()
+
+    def on_idle(self) -> None:
+        """With no command for a while, resend /clock (a lost one would stall a sim-time generator)."""
+        if time.monotonic() - self._last_command > CLOCK_RETRY:
+            self._publish_clock()
+
+    def _publish_clock(self) -> None:
+        if self.clock_pub is not None:
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(self.sim_ns, NS)
+            self.clock_pub.publish(self._clock_msg)
+
+    def _flush(self) -> None:
+        """Publish joint_states and muscle_states for the states collected since the last flush."""
+        if not self._batch:
+            return
+        states = np.array([x for _, x, _ in self._batch])
+        velocity, force, torque = muscle_outputs(self.params, states)
+        joint, muscle = self._joint_msg, self._muscle_msg
+        for i, (t_ns, x, u) in enumerate(self._batch):
+            set_stamp(joint, t_ns)
+            joint.position[0] = x[0]
+            joint.velocity[0] = x[1]
+            joint.effort[0] = torque[i]
+            self.joint_pub.publish(joint)
+            d = muscle.data
+            for m in range(2):  # row m: excitation, activation, fiber_length, fiber_velocity, tendon_force
+                d[5 * m], d[5 * m + 1], d[5 * m + 2] = u[m], x[2 + m], x[4 + m]
+                d[5 * m + 3], d[5 * m + 4] = velocity[i, m], force[i, m]
+            self.muscle_pub.publish(muscle)
+        self._batch.clear()
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """~/reset: back to the initial state (for the held command) at the current time."""
+        if self.x is None:
+            response.success, response.message = False, "no command received yet"
+            return response
+        self.x = tuple(initial_state(self.params, np.array(self.u)))
+        self._batch.append((self.t_ns, self.x, self.u))
+        self._flush()
+        response.success, response.message = True, f"reset at t = {self.t_ns * 1e-9:.6f} s"
+        self.get_logger().info(response.message)
+        return response
+
+    def close(self) -> None:
+        """Log the hold statistics and the rejected-message count."""
+        self.get_logger().info(f"{self.slots} command intervals, {self.held} of them held for lack of commands")
+        super().close()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``simulator``."""
+    return main_for(Simulator, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
