@@ -1,11 +1,14 @@
 """``recorder`` node: finger_tap topics to a rosbag2-compatible MCAP file, and/or live to Rerun.
 
-It discovers the topics it is asked for (parameter ``topics``, relative names resolved in the
-node's namespace; default: every topic of the finger_tap contract), subscribes to each as
-serialized messages with a QoS adapted to what the publishers offer (as ``ros2 bag record``
-does: reliable / transient-local only if every publisher offers it), and hands every message to
-its sinks: :class:`~finger_tap.io.mcap_bag.BagWriter` (parameter ``output``) and/or the live
-Rerun stream (parameter ``rerun: true``, viewer at ``rerun_url``).
+It records the topics it is asked for (parameter ``topics``, relative names resolved in the
+node's namespace; default: every topic of the finger_tap contract) as serialized messages. The
+contract's topics are subscribed at once (their types are known), so a bring-up is recorded from
+its first message; others when discovery finds a publisher. Once publishers appear, each
+subscription's QoS is adapted to their offers as ``ros2 bag record`` does (reliable /
+transient-local only if every publisher offers it). Each file channel is created at the topic's
+first message with the publishers' offered QoS. Every message goes to the sinks:
+:class:`~finger_tap.io.mcap_bag.BagWriter` (parameter ``output``) and/or the live Rerun stream
+(parameter ``rerun: true``, viewer at ``rerun_url``).
 
 Log time is the receive time on the node's clock (simulation time under ``use_sim_time``);
 publish time is the same (rclpy's events executor, which keeps up with several kHz, does not
@@ -39,6 +42,15 @@ DEFAULT_TOPICS = (
     "joint_states", "desired_joint_states", "muscle_excitation", "muscle_states",
     "excitation_coefficients", "tracking_cost", "/clock",
 )
+#: Types of the contract topics (by last name component): subscribed at start, before any publisher
+#: appears, so a bring-up is recorded from its first message; reliable, and latched for the coefficients.
+CONTRACT_TYPES = {
+    "joint_states": "sensor_msgs/msg/JointState", "desired_joint_states": "sensor_msgs/msg/JointState",
+    "muscle_excitation": "std_msgs/msg/Float64MultiArray", "muscle_states": "std_msgs/msg/Float64MultiArray",
+    "excitation_coefficients": "std_msgs/msg/Float64MultiArray", "tracking_cost": "std_msgs/msg/Float64MultiArray",
+    "clock": "rosgraph_msgs/msg/Clock",
+}
+LATCHED_TOPICS = frozenset({"excitation_coefficients"})
 
 
 def offer_from_qos(profile: QoSProfile) -> QosOffer:
@@ -53,10 +65,14 @@ def offer_from_qos(profile: QoSProfile) -> QosOffer:
     )
 
 
-def request_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
-    """Subscription QoS compatible with every offer: reliable/transient-local only if all offer it."""
-    reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
-    latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+def adapted(offers: Sequence[QoSProfile]) -> tuple[bool, bool]:
+    """(reliable, transient-local) request compatible with every offer: each only if all offer it."""
+    return (all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers),
+            all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers))
+
+
+def request_qos(reliable: bool, latched: bool, depth: int) -> QoSProfile:
+    """Subscription QoS: keep-last ``depth``, reliable or best effort, transient-local or volatile."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -95,8 +111,13 @@ class Recorder(Node):
 
             self.live = LiveStream.connect(rerun_url)
         self._wanted = {self.resolve_topic_name(t) for t in topics}
-        self._subscriptions_by_topic: dict[str, Any] = {}
+        self._subscribed: dict[str, tuple[str, bool, bool, Any]] = {}  # name -> (type, reliable, latched, sub)
+        self._confirmed: set[str] = set()  # topics whose subscription matches the publishers' offers
         self.received: Counter[str] = Counter()
+        for name in self._wanted:
+            base = name.rsplit("/", 1)[-1]
+            if base in CONTRACT_TYPES:
+                self._subscribe(name, CONTRACT_TYPES[base], True, base in LATCHED_TOPICS)
         # Discovery runs on the steady clock: under use_sim_time there may be no /clock yet.
         self._discovery = self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.live is not None:
@@ -106,31 +127,46 @@ class Recorder(Node):
         self.get_logger().info(f"recording {', '.join(sorted(self._wanted))} -> {where}"
                                + (f" and Rerun at {rerun_url}" if live else ""))
 
+    def _subscribe(self, name: str, type_name: str, reliable: bool, latched: bool) -> None:
+        """(Re)create the serialized subscription of ``name`` with the given QoS."""
+        previous = self._subscribed.get(name)
+        if previous is not None:
+            self.destroy_subscription(previous[3])
+        sub = self.create_subscription(message_class(type_name), name, partial(self._on_message, name),
+                                       request_qos(reliable, latched, self._depth), raw=True)
+        self._subscribed[name] = (type_name, reliable, latched, sub)
+        if self.live is not None:
+            self.live.add_topic(name, type_name)
+        self.get_logger().info(f"subscribed to {name} [{type_name}]"
+                               f"{' reliable' if reliable else ' best effort'}{', transient local' if latched else ''}")
+
     def _discover(self) -> None:
-        """Subscribe to every wanted topic that now has a publisher."""
+        """Subscribe to wanted topics that now have publishers, adapting the QoS to their offers."""
         for name, types in self.get_topic_names_and_types():
-            if name not in self._wanted or name in self._subscriptions_by_topic or not types:
+            if name not in self._wanted or name in self._confirmed or not types:
                 continue
             infos = self.get_publishers_info_by_topic(name)
             if not infos:
                 continue
-            type_name = types[0]
-            offers = [i.qos_profile for i in infos]
-            if self.bag is not None:
-                self.bag.add_topic(name, type_name, [offer_from_qos(o) for o in offers],
-                                   str(infos[0].topic_type_hash))
-            if self.live is not None:
-                self.live.add_topic(name, type_name)
-            self._subscriptions_by_topic[name] = self.create_subscription(
-                message_class(type_name), name, partial(self._on_message, name),
-                request_qos(offers, self._depth), raw=True)
-            self.get_logger().info(f"subscribed to {name} [{type_name}]")
-        if len(self._subscriptions_by_topic) == len(self._wanted):
+            want = adapted([i.qos_profile for i in infos])
+            current = self._subscribed.get(name)
+            if current is None or current[0] != types[0] or current[1:3] != want:
+                self._subscribe(name, types[0], *want)
+            self._confirmed.add(name)
+        if self._confirmed == self._wanted:
             self._discovery.cancel()
+
+    def _register(self, topic: str) -> None:
+        """Create the file's channel of ``topic`` with the offers of its publishers, at its first message."""
+        infos = self.get_publishers_info_by_topic(topic)
+        self.bag.add_topic(topic, self._subscribed[topic][0], [offer_from_qos(i.qos_profile) for i in infos],
+                           str(infos[0].topic_type_hash) if infos else "")
 
     def _on_message(self, topic: str, data: bytes) -> None:
         log_time = self.get_clock().now().nanoseconds
         if self.bag is not None:
+            if not self.received[topic]:
+                self._register(topic)
             self.bag.write(topic, data, log_time)
         if self.live is not None:
             self.live.push(topic, data, log_time)
