@@ -16,9 +16,11 @@ import numpy as np
 
 from finger_tap.model.excitation import fourier_basis
 
-#: Constraint samples per period per harmonic of the series (times 2K + 1 columns).
+#: Constraint samples per period per coefficient of the series: 150 per period at K = 7,
+#: ten per period of the highest harmonic (4 per coefficient was measured slower and
+#: worse: SLSQP's steps then overshoot between samples and need extra exchange rounds).
 GRID_PER_COEFFICIENT = 10
-#: Samples of the fine check grid per constraint sample.
+#: Samples of the fine check grid per constraint sample (1500 per period at K = 7).
 FINE_FACTOR = 10
 
 

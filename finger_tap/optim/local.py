@@ -42,8 +42,9 @@ class LocalSearch:
         self.objective = objective
         self.x = np.asarray(x0, dtype=float).copy()
         self.J = objective.cost(self.x)
-        self.constraints = constraints
+        self.grid = constraints
         self.check = check
+        self._exchanged = np.zeros(check.shape[0], dtype=bool)
         self.iterations = iterations
         self.rounds = rounds
         self.tolerance = tolerance
@@ -63,7 +64,8 @@ class LocalSearch:
 
     def round(self) -> str:
         """Run one SLSQP round; returns a one-line summary."""
-        candidate, nit = _slsqp_round(self.objective, self.x, self.constraints, self.lower, self.iterations)
+        constraints = np.vstack([self.grid, self.check[self._exchanged]])
+        candidate, nit = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations)
         self.rounds_run += 1
         self.sqp_iterations += nit
         J_new = self.objective.cost(candidate)
@@ -74,7 +76,7 @@ class LocalSearch:
             self.best_x, self.best_J = self.x, self.J
         violated = self._violations(self.lower)
         self._violated = bool(violated.any())
-        self.constraints = np.vstack([self.constraints, self.check[violated]])
+        self._exchanged |= violated
         last = self.rounds_run - self._phase_start >= self.rounds + self._extra
         summary = (f"SQP round {self.rounds_run} (u >= {self.lower:g}): J = {self.J:.6g} after {nit} iterations, "
                    f"best {self.best_J:.6g}")

@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from finger_tap.model import Excitation, Parameters
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
@@ -91,7 +92,15 @@ def optimize(params: Parameters, *, settings: SolveSettings | None = None, initi
     ``initial`` (any frequency; its coefficients are reused as a shape over one period)
     joins the candidates. ``progress`` receives one-line messages.
     """
-    settings = settings or SolveSettings()
+    # SLSQP and the small dense algebra here are far slower with a multithreaded BLAS on a
+    # busy 2-core machine (measured 28 ms vs 0.07 ms per SLSQP iteration); the simulator's
+    # parallelism is numba's, unaffected.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _optimize(params, settings or SolveSettings(), initial, progress, cancel)
+
+
+def _optimize(params: Parameters, settings: SolveSettings, initial: Excitation | None,
+              progress: Callable[[str], None] | None, cancel: threading.Event | None) -> Solution:
     start_time = time.perf_counter()
     task = params.task
     order = task.fourier_order
