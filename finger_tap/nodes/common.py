@@ -54,24 +54,28 @@ class FingerTapNode(Node):
         return from_dict(values, source)
 
     def declare(self, name: str, default: Any, description: str, read_only: bool = True) -> Any:
-        """Declare one node parameter and return its value (``description`` should give the unit)."""
-        descriptor = ParameterDescriptor(description=description, read_only=read_only)
-        return self.declare_parameter(name, default, descriptor).value
+        """Declare one node parameter and return its value (``description`` should give the unit).
 
-    def drain(self, subscription: Subscription, first: M, handle: Callable[[M], None]) -> None:
-        """Handle ``first`` and then every message already waiting on ``subscription``, in order.
-
-        One executor wake-up then serves a burst (a lockstep window) instead of one message,
-        which is what makes 1 kHz streams affordable in Python.
+        A settable one (``read_only=False``) accepts an int for a double (``ros2 param set ... 5``).
         """
-        handle(first)
-        with subscription.handle:
-            while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
-                handle(taken[0])
+        descriptor = ParameterDescriptor(description=description, read_only=read_only, dynamic_typing=not read_only)
+        return self.declare_parameter(name, default, descriptor).value
 
     def close(self) -> None:
         """Log the rejected-message count; subclasses stop their workers here too."""
         self.get_logger().info(self.rejections.summary())
+
+
+def drain(subscription: Subscription, first: M, handle: Callable[[M], None]) -> None:
+    """Handle ``first`` and then every message already waiting on ``subscription``, in order.
+
+    One executor wake-up then serves a burst (a lockstep window) instead of one message,
+    which is what makes 1 kHz streams affordable in Python.
+    """
+    handle(first)
+    with subscription.handle:
+        while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+            handle(taken[0])
 
 
 def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None) -> int:

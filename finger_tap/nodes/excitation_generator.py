@@ -2,11 +2,14 @@
 
 Publishes ``muscle_excitation`` (u_flexor, u_extensor) and ``desired_joint_states``
 (theta_d, its rate) on the sample grid t_k = k / ``rate`` of the node clock (sim time
-with ``use_sim_time``). One timer catches up: each callback publishes every sample due
-since the last one, so a late wake-up, or a lockstep ``/clock`` jump of a whole window,
-gives a batch and never a gap. Sample k holds for [t_k, t_k + 1/rate), so its value is
-the series at the middle of that interval: the simulator's zero-order hold then has no
-half-sample lag.
+with ``use_sim_time``). Each wake-up (a timer at ``rate`` on wall time; every ``/clock``
+step on sim time) publishes every sample due since the last one, so a late wake-up, or a
+lockstep ``/clock`` jump of a whole window, gives a batch and never a gap. Sample k holds
+for [t_k, t_k + 1/rate), so its value is the series at the middle of that interval: the
+simulator's zero-order hold then has no half-sample lag. The very first sample is the
+series at phase 0 instead: the simulator takes its initial activation a(0) = u(0) from it
+(MODEL.md section 6), and the motion is sensitive to a(0) (u(T/2) there moves theta by
+0.6 deg RMS at 6 Hz; see docs/ROS.md).
 
 Coefficients come from ``coefficients_file`` or the latched topic ``excitation_coefficients``;
 a new set takes effect at the next period boundary of the running one (its phase starts
@@ -19,6 +22,8 @@ import math
 import sys
 
 import numpy as np
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
 from finger_tap.model.excitation import Excitation, load_coefficients
@@ -52,6 +57,7 @@ class ExcitationGenerator(FingerTapNode):
         self.period_ns = round(NS / self.rate)  #: sample spacing on the node clock, ns
         self.origin_ns = 0  #: node-clock time of phase 0 of the active set, ns
         self.next_index: int | None = None  #: next sample k (at k * period_ns) to publish
+        self.first_ns = -1  #: stamp of the first sample of the grid: the series at phase 0, ns
         self.excitation_pub = self.create_publisher(Float64MultiArray, "muscle_excitation", STREAM_QOS)
         self.desired_pub = self.create_publisher(type(joint_state_message()), "desired_joint_states", STREAM_QOS)
         self._u_msg = excitation_message()
@@ -62,7 +68,13 @@ class ExcitationGenerator(FingerTapNode):
         self.coefficients_sub = self.create_subscription(
             Float64MultiArray, "excitation_coefficients", self.on_coefficients, LATCHED_QOS)
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)  # load the compiled series now, not mid-stream
-        self.timer = self.create_timer(1.0 / self.rate, self.publish_due)
+        if self.get_parameter("use_sim_time").value:
+            # on sim time every /clock step is a wake-up (a frozen clock would never fire a timer again)
+            self._jump = self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None, on_clock_change=True),
+                post_callback=lambda jump: self.publish_due())
+        else:
+            self.timer = self.create_timer(1.0 / self.rate, self.publish_due)
 
     def on_coefficients(self, msg: Float64MultiArray) -> None:
         """Queue a new set; it starts at the next period boundary (at once if none is running)."""
@@ -87,7 +99,7 @@ class ExcitationGenerator(FingerTapNode):
         if self.next_index is None or not 0 <= due - self.next_index + 1 <= MAX_CATCH_UP * self.rate:
             # first sample, a stall too long to catch up, or time went backwards: restart the grid here
             self.next_index = due
-            self.origin_ns = due * self.period_ns
+            self.origin_ns = self.first_ns = due * self.period_ns
         if due < self.next_index:
             return
         stamps = np.arange(self.next_index, due + 1, dtype=np.int64) * self.period_ns
@@ -111,7 +123,7 @@ class ExcitationGenerator(FingerTapNode):
             return
         exc = self.active
         phase = (stamps - self.origin_ns) * 1e-9
-        u = np.clip(exc.evaluate(phase + 0.5e-9 * self.period_ns), 0.0, 1.0)
+        u = np.clip(exc.evaluate(phase + np.where(stamps == self.first_ns, 0.0, 0.5e-9 * self.period_ns)), 0.0, 1.0)
         amplitude = exc.amplitude if exc.amplitude is not None else self.params.task.amplitude
         w = 2.0 * math.pi * exc.frequency
         theta_d = amplitude * np.sin(w * phase)

@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 from finger_tap.model.dynamics import rk4_step
 from finger_tap.model.parameters import ParameterError
 from finger_tap.model.simulation import initial_state, muscle_outputs
-from finger_tap.nodes.common import STREAM_QOS, FingerTapNode, main_for
+from finger_tap.nodes.common import STREAM_QOS, FingerTapNode, drain, main_for
 from finger_tap.ros.messages import (
     MessageError,
     decode_excitation,
@@ -125,7 +125,7 @@ class Simulator(FingerTapNode):
 
     def on_excitation(self, msg: Float64MultiArray) -> None:
         """Queue this and every waiting command, then integrate what may be integrated."""
-        self.drain(self.excitation_sub, msg, self._queue_command)
+        drain(self.excitation_sub, msg, self._queue_command)
         self._last_command = time.monotonic()
         self._advance()
 

@@ -41,16 +41,16 @@ def _ros_value(value: Any) -> str:
 
 @dataclass(frozen=True)
 class NodeProcess:
-    """One node to run: module ``finger_tap.nodes.<executable>`` with a parameter file and overrides."""
+    """One node process: an executable with a parameter file and overrides (``launcher`` runs it)."""
 
-    executable: str  #: console script / module name, e.g. "simulator"
+    executable: str  #: node executable, e.g. "simulator" (see finger_tap.nodes.EXECUTABLES)
     parameters: Mapping[str, Any] = field(default_factory=dict)  #: ``-p name:=value`` overrides
     params_file: str | None = None  #: ``--params-file``
-    module: str | None = None  #: Python module to run, default ``finger_tap.nodes.<executable>``
+    launcher: tuple[str, ...] = ("-m", "finger_tap.nodes")  #: Python arguments before the executable
 
     def command(self) -> list[str]:
-        """The argv: the same Python, ``-m module --ros-args --params-file F -p k:=v ...``."""
-        argv = [sys.executable, "-m", self.module or f"finger_tap.nodes.{self.executable}", "--ros-args"]
+        """The argv: the same Python, ``-m finger_tap.nodes NAME --ros-args --params-file F -p k:=v ...``."""
+        argv = [sys.executable, *self.launcher, self.executable, "--ros-args"]
         if self.params_file:
             argv += ["--params-file", str(self.params_file)]
         for name, value in self.parameters.items():
