@@ -12,9 +12,9 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $@
 
-## The main job.
+## The main job: bring-up of the three nodes at 6 Hz for 3 s, with the live-vs-offline summary.
 run: $(STAMP)
-	$(BIN)/finger-tap simulate --coefficients config/example_coefficients.yaml --out runs/simulate.csv
+	$(BIN)/finger-tap bringup --coefficients config/coefficients_6hz.yaml --duration 3
 
 ## Mesa's software Vulkan driver (Debian), for the headless Rerun screenshot test; quiet no-op once installed.
 viewer-deps:

@@ -9,6 +9,9 @@ PACKAGE = "finger_tap"
 #: Executables, one per node plus the `finger-tap` CLI (installed to lib/finger_tap for `ros2 run`).
 CONSOLE_SCRIPTS = [
     "finger-tap = finger_tap.cli:main",
+    "excitation_generator = finger_tap.nodes.excitation_generator:main",
+    "simulator = finger_tap.nodes.simulator:main",
+    "optimizer = finger_tap.nodes.optimizer:main",
     "recorder = finger_tap.nodes.recorder:main",
 ]
 

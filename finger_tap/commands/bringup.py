@@ -58,18 +58,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def node_processes(args: argparse.Namespace, params_file: str, frequency: float) -> list[NodeProcess]:
-    """The nodes of a bring-up, in start order (the simulator first); one entry per process."""
-    run_dir = Path(args.run_dir)
+def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
+                   real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
+                   quick: bool = False, run_dir: str = "runs/bringup") -> list[NodeProcess]:
+    """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
+
+    The simulator comes first: the bring-up waits for its joint_states before starting the rest.
+    """
     task = {"task.frequency": frequency}
     return [
-        NodeProcess("simulator", {**task, "publish_clock": True, "real_time_factor": args.real_time_factor,
-                                  "command_rate": args.rate, "publish_rate": args.publish_rate}, params_file),
-        NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": args.rate,
-                                             "coefficients_file": args.coefficients or ""}, params_file),
+        NodeProcess("simulator", {**task, "publish_clock": True, "real_time_factor": real_time_factor,
+                                  "command_rate": rate, "publish_rate": publish_rate}, params_file),
+        NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": rate,
+                                             "coefficients_file": coefficients or ""}, params_file),
         NodeProcess("optimizer", {**task, "use_sim_time": True, "frequency": frequency,
-                                  "solve_on_start": args.coefficients is None, "quick": args.quick,
-                                  "output_file": str(run_dir / "coefficients.yaml")}, params_file),
+                                  "solve_on_start": coefficients is None, "quick": quick,
+                                  "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
     ]
 
 
@@ -104,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
                              f"({excitation.frequency:g} Hz)")
         frequency = excitation.frequency
     params_file = str(Path(args.params).resolve()) if args.params else str(default_parameters_path())
-    nodes = node_processes(args, params_file, frequency)
+    nodes = node_processes(params_file=params_file, frequency=frequency, coefficients=args.coefficients,
+                           real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
+                           quick=args.quick, run_dir=args.run_dir)
 
     stop = _Stop()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)

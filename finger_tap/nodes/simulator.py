@@ -132,10 +132,8 @@ class Simulator(FingerTapNode):
     def _queue_command(self, msg: Float64MultiArray) -> None:
         try:
             self.queue.append(decode_excitation(msg))
-        except MessageError as exc:
+        except MessageError as exc:  # dropped: the last good command stays held
             self.rejections.reject("muscle_excitation", exc)
-            if self.x is not None:  # its interval still passes, holding the last good command
-                self.queue.append(self.u)
 
     def _start(self) -> None:
         """Begin the motion at the current simulation time from the initial state for the first command."""
