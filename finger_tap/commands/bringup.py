@@ -55,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="node logs and the optimizer's coefficient file (default runs/bringup)")
     p.add_argument("--timeout", type=float, default=900.0, metavar="S",
                    help="wall seconds to wait for the whole run, solving included (default 900)")
+    # --- recording and live view (finger_tap/io, docs/RECORDING.md) ---
+    p.add_argument("--record", metavar="FILE.mcap", help="also record every finger_tap topic (recorder node)")
+    p.add_argument("--rerun", action="store_true",
+                   help="also stream live to a Rerun viewer at 127.0.0.1:9876 (start one: rerun --bind 127.0.0.1)")
     p.set_defaults(func=run)
 
 
@@ -75,6 +79,15 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
                                   "solve_on_start": coefficients is None, "quick": quick,
                                   "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
     ]
+
+
+def recorder_process(args: argparse.Namespace) -> NodeProcess | None:
+    """The recorder for ``--record``/``--rerun`` (log times on the simulator's /clock), else None."""
+    if not (args.record or args.rerun):
+        return None
+    return NodeProcess("recorder", {"output": str(Path(args.record).resolve()) if args.record else "",
+                                    "rerun": bool(args.rerun), "use_sim_time": True},
+                       launcher=("-m", "finger_tap.nodes.recorder"))
 
 
 class _Stop:
@@ -117,7 +130,12 @@ def run(args: argparse.Namespace) -> int:
     observer = Observer(params.task.fourier_order)
     group = ProcessGroup(args.run_dir, ros_environment())
     finished = False
+    recorder = recorder_process(args)
     try:
+        if recorder is not None:  # first: it subscribes to the contract topics before anything is published
+            group.start_node(recorder)
+            observer.spin_until(lambda: stop.signal is not None or bool(group.exited())
+                                or observer.count_subscribers("joint_states") >= 2, args.timeout)
         group.start_node(nodes[0])
         observer.spin_until(lambda: stop.signal is not None or bool(group.exited())
                             or observer.count_publishers("joint_states") > 0, args.timeout)
@@ -138,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
     summary(observer, excitation, params, args)
     observer.close()
     rclpy.try_shutdown()
+    if recorder is not None:
+        print("\n".join(line for line in group.log("recorder").splitlines() if line.startswith("recorder: ")))
     failed = [n for n, s in statuses.items() if s != 0]
     for name in failed:
         print(f"--- {name} log (last lines) ---\n" + "\n".join(group.log(name).splitlines()[-15:]))
