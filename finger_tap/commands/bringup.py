@@ -86,8 +86,7 @@ def recorder_process(args: argparse.Namespace) -> NodeProcess | None:
     if not (args.record or args.rerun):
         return None
     return NodeProcess("recorder", {"output": str(Path(args.record).resolve()) if args.record else "",
-                                    "rerun": bool(args.rerun), "use_sim_time": True},
-                       launcher=("-m", "finger_tap.nodes.recorder"))
+                                    "rerun": bool(args.rerun), "use_sim_time": True})
 
 
 class _Stop:
@@ -148,6 +147,9 @@ def run(args: argparse.Namespace) -> int:
                                        or observer.simulated >= duration, args.timeout)
     finally:
         early = group.exited()
+        if recorder is not None:  # the nodes first: the recorder then takes all they published
+            group.send(signal.SIGINT, [n for n in group.processes if n != recorder.executable])
+            observer.spin_until(lambda: set(group.exited()) >= set(group.processes) - {recorder.executable}, 15.0)
         statuses = group.stop(signal.SIGINT)
         stop.restore()
     reason = ("Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM" if stop.signal is not None

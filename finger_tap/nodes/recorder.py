@@ -13,8 +13,9 @@ first message with the publishers' offered QoS. Every message goes to the sinks:
 Log time is the receive time on the node's clock (simulation time under ``use_sim_time``);
 publish time is the same (rclpy's events executor, which keeps up with several kHz, does not
 deliver the DDS message info). SIGINT or SIGTERM stops discovery, takes what the
-middleware has already received (for at most ``drain_timeout`` s, default 0.5) and closes the
-file; SIGKILL leaves every completed chunk readable (see :func:`finger_tap.io.mcap_bag.read_bag`).
+middleware has already received (until nothing arrives for 0.2 s; at most ``drain_timeout`` s,
+default 5) and closes the file; SIGKILL leaves every completed chunk readable (see
+:func:`finger_tap.io.mcap_bag.read_bag`).
 On exit it prints one line per topic: messages received and written.
 """
 
@@ -51,6 +52,8 @@ CONTRACT_TYPES = {
     "clock": "rosgraph_msgs/msg/Clock",
 }
 LATCHED_TOPICS = frozenset({"excitation_coefficients"})
+#: s without a message that ends the drain after SIGINT/SIGTERM.
+DRAIN_QUIET = 0.2
 
 
 def offer_from_qos(profile: QoSProfile) -> QosOffer:
@@ -99,7 +102,7 @@ class Recorder(Node):
         period = float(self.declare_parameter("discovery_period", 0.1).value)
         live = bool(self.declare_parameter("rerun", False).value)
         rerun_url = self.declare_parameter("rerun_url", "rerun+http://127.0.0.1:9876/proxy").value
-        self.drain_timeout = float(self.declare_parameter("drain_timeout", 0.5).value)
+        self.drain_timeout = float(self.declare_parameter("drain_timeout", 5.0).value)
         if not output and not live:
             raise InputError("recorder: set parameter 'output' (an .mcap path) and/or 'rerun: true'")
         if self._depth < 1 or period <= 0:
@@ -222,10 +225,13 @@ def main(args: list[str] | None = None) -> int:
         while not stop:
             executor.spin_once(timeout_sec=0.1)
         node.stop_discovery()
-        deadline, seen = time.monotonic() + node.drain_timeout, -1
-        while node.received.total() != seen and time.monotonic() < deadline:
-            seen = node.received.total()
-            executor.spin_once(timeout_sec=0.05)
+        # drain: until nothing has arrived for DRAIN_QUIET s, or drain_timeout s in all
+        deadline = time.monotonic() + node.drain_timeout
+        seen, quiet_since = node.received.total(), time.monotonic()
+        while time.monotonic() < min(deadline, quiet_since + DRAIN_QUIET):
+            executor.spin_once(timeout_sec=0.02)
+            if node.received.total() != seen:
+                seen, quiet_since = node.received.total(), time.monotonic()
     finally:
         node.close()
         node.destroy_node()
