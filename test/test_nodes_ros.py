@@ -1,0 +1,124 @@
+"""The three nodes as real processes: signals, bad input, and a live parameter change (real rclpy)."""
+
+from __future__ import annotations
+
+import math
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64MultiArray
+
+from finger_tap.commands.bringup import node_processes
+from finger_tap.model import load_coefficients
+from finger_tap.nodes.common import STREAM_QOS
+from finger_tap.ros.observer import Observer
+from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = str(ROOT / "config" / "finger.yaml")
+COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
+_SALT = iter(range(1000))
+
+
+@pytest.fixture
+def loop(monkeypatch, tmp_path):
+    """(ProcessGroup, Observer) on a domain of its own; everything is stopped afterwards."""
+    domain = unique_domain_id(next(_SALT))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
+    rclpy.init()
+    observer = Observer(7)
+    try:
+        yield group, observer
+    finally:
+        group.stop(signal.SIGKILL, grace=1.0)
+        observer.close()
+        rclpy.try_shutdown()
+
+
+def start(group: ProcessGroup, observer: Observer, tmp_path: Path, names: tuple[str, ...], **kwargs) -> None:
+    """Start the bring-up's nodes named ``names``, the simulator first, once the observer sees it."""
+    nodes = {n.executable: n for n in node_processes(params_file=PARAMS, frequency=6.0, run_dir=str(tmp_path),
+                                                     **kwargs)}
+    group.start_node(nodes["simulator"])
+    assert observer.spin_until(lambda: observer.count_publishers("joint_states") > 0, 120)
+    for name in names:
+        group.start_node(nodes[name])
+
+
+def wait_motion(observer: Observer, group: ProcessGroup, seconds: float, timeout: float = 180) -> None:
+    """Spin until ``seconds`` more of simulated motion have been received."""
+    target = observer.simulated + seconds
+    assert observer.spin_until(lambda: observer.simulated >= target or bool(group.exited()), timeout), \
+        f"only {observer.simulated:.3f} s of motion received"
+    assert not group.exited(), group.exited()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_every_node_with_status_0(loop, tmp_path, sig):
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=COEFFICIENTS)
+    wait_motion(observer, group, 0.5)
+    statuses = group.stop(sig)
+    assert statuses == {"simulator": 0, "excitation_generator": 0, "optimizer": 0}, statuses
+    for name in statuses:
+        assert "Traceback" not in group.log(name), group.log(name)
+
+
+def test_bad_messages_are_counted_and_do_not_stop_the_simulator(loop, tmp_path):
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS)
+    wait_motion(observer, group, 0.3)
+    node = Node("bad_publisher")
+    pub = node.create_publisher(Float64MultiArray, "muscle_excitation", STREAM_QOS)
+    assert observer.spin_until(lambda: pub.get_subscription_count() >= 1, 60)
+    for data in ([0.1], [math.nan, 0.1], [0.1, 1.5], [-0.2, 0.1], [0.1, 0.2, 0.3]):
+        msg = Float64MultiArray()
+        msg.data = data
+        pub.publish(msg)
+    wait_motion(observer, group, 1.0)
+    statuses = group.stop(signal.SIGINT)
+    node.destroy_node()
+    assert statuses["simulator"] == 0
+    assert "rejected 5 messages (muscle_excitation: 5)" in group.log("simulator")
+    stamps = np.diff(observer.stamps)
+    assert np.all(stamps == 1_000_000), "joint_states every 1 ms throughout"
+
+
+def _frequency(t: np.ndarray, theta: np.ndarray) -> float:
+    """Motion frequency from upward crossings of theta's mean, Hz."""
+    x = theta - theta.mean()
+    up = t[1:][(x[:-1] < 0) & (x[1:] >= 0)]
+    return (len(up) - 1) / (up[-1] - up[0])
+
+
+def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=COEFFICIENTS, quick=True)
+    wait_motion(observer, group, 1.0)
+    client = AsyncParameterClient(observer, "optimizer")
+    assert client.wait_for_services(timeout_sec=60)
+    future = client.set_parameters([Parameter("frequency", value=5.0)])  # = ros2 param set /optimizer frequency 5.0
+    assert observer.spin_until(future.done, 60)
+    assert future.result().results[0].successful
+    assert observer.spin_until(lambda: any(e.frequency == 5.0 for _, e in observer.coefficients), 600), \
+        "no 5 Hz coefficients on excitation_coefficients"
+    switch = next(n for n, e in observer.coefficients if e.frequency == 5.0)
+    wait_motion(observer, group, 2.5)
+    t = (np.array(observer.stamps) - observer.stamps[0]) * 1e-9
+    theta = np.array(observer.theta)
+    # the first second: open loop, the 3-cycle optimum drifts over the tens of seconds a solve takes
+    before = _frequency(t[:1000], theta[:1000])
+    after = _frequency(t[switch + 500:], theta[switch + 500:])  # from the next period boundary on
+    assert abs(before - 6.0) < 0.2 and abs(after - 5.0) < 0.2, (before, after)
+    assert load_coefficients(tmp_path / "coefficients.yaml").frequency == 5.0
+    assert all(status == 0 for status in group.stop(signal.SIGINT).values())
