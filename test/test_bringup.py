@@ -1,0 +1,71 @@
+"""``finger-tap bringup`` end to end: live vs offline within 0.5 deg RMS, clean stops on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from finger_tap.ros.processes import ros_environment, unique_domain_id
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
+_SALT = iter(range(500, 1000))
+ALL_ZERO = "exit status: simulator 0, excitation_generator 0, optimizer 0"
+
+
+def bringup(tmp_path: Path, *args: str) -> subprocess.Popen:
+    env = ros_environment(unique_domain_id(next(_SALT)))
+    return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "bringup", "--coefficients", COEFFICIENTS,
+                             "--run-dir", str(tmp_path / "run"), *args], cwd=tmp_path, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+@pytest.fixture
+def processes():
+    started: list[subprocess.Popen] = []
+    yield started
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def difference_rms(output: str) -> float:
+    match = re.search(r"live vs offline\s+([0-9.]+) deg RMS", output)
+    assert match, output
+    return float(match.group(1))
+
+
+@pytest.mark.parametrize("rtf", ["1", "0"], ids=["real-time", "lockstep"])
+def test_live_motion_matches_the_offline_simulation(tmp_path, processes, rtf):
+    proc = bringup(tmp_path, "--duration", "2", "--real-time-factor", rtf)
+    processes.append(proc)
+    output, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, output
+    assert "stopped (end of --duration)" in output and ALL_ZERO in output, output
+    assert difference_rms(output) < 0.5
+
+
+@pytest.mark.parametrize("sig, reason", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")],
+                         ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_bringup_and_every_node_cleanly(tmp_path, processes, sig, reason):
+    proc = bringup(tmp_path, "--duration", "1000")
+    processes.append(proc)
+    log = tmp_path / "run" / "simulator.log"
+    deadline = time.monotonic() + 180
+    while not (log.is_file() and "motion starts" in log.read_text()):  # polls a file, no fixed sleep
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
+        time.sleep(0.1)
+    proc.send_signal(sig)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, output
+    assert f"stopped ({reason})" in output and ALL_ZERO in output, output
+    assert difference_rms(output) < 0.5
