@@ -6,6 +6,42 @@ import math
 from pathlib import Path
 from typing import Any
 
+#: The explanations that follow the tables (the modelling choices behind the differences).
+NOTES = """\
+## Where finger_tap differs from the paper, and why
+
+The claim table above is computed from study.json; this section explains the rows that differ and
+the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) that drive them.
+
+* **Fibre shortening speed (117 mm/s at 6 Hz).** 117 mm/s is exactly the musculotendon *path* speed
+  r A 2 pi f = 0.01 x 0.31 x 2 pi x 6 = 0.117 m/s, i.e. the fibre speed of a rigid tendon. finger_tap's
+  tendon is compliant (Thelen 2003, eps0 = 0.04 on a 0.15 m slack length: 6 mm of stretch at F_max,
+  twice the 3.1 mm path excursion), so the fibre speed is the path speed minus the tendon's stretch
+  rate; it is reported as the largest |v_ce| of either muscle over the last period. The tendon slack
+  length and the path length at theta = 0 are our defaults (MODEL.md section 2); a stiffer or shorter
+  tendon moves the fibre speed toward the path speed.
+* **How fast tracking degrades after saturation.** The paper describes a marked worsening beyond
+  6-6.5 Hz. In finger_tap, once the extensor saturates the optimizer keeps tracking by shifting work
+  in time (earlier, longer extensor bursts; more flexor braking): the rms error grows smoothly, and
+  the tracking share (1 - mu) J2 / J changes little (see Fig. 4 and the sweep table). Where the
+  tracking-error criterion (10 % of the amplitude) is never failed within the sweep, the saturation
+  criterion and the knee of J2 are the ones that locate the limit. Drivers: the initial state
+  (ours: theta_d(0), a = u(0), static fibres), the tendon compliance above (a compliant tendon
+  stores and returns energy, which helps at high frequency), and the optimizer itself (the
+  paper's GA + fmincon may have stopped at a higher local minimum; the problem has many, see
+  docs/OPTIMIZATION.md).
+* **Activation dynamics.** Identical law (MODEL.md section 4), identical numbers at the paper's
+  operating point; the response depends on the operating point because the time constant depends
+  on a and on the sign of u - a.
+* **Mass sensitivity.** With half the mass and inertia the extensor needs about half the excitation
+  (gravity and inertia torques both halve); the flexor's idle force at a_min (0.01 x 310.5 N x
+  0.01 m = 0.031 N m, about the finger's own gravity torque of 0.028 N m) does not halve, so the
+  ratio is not exactly one half.
+* **Solver.** CMA-ES on the waveform shape plus Gauss-Newton-scaled SLSQP instead of a GA plus
+  fmincon (docs/OPTIMIZATION.md says why). J_spread and starts per case are in the tables;
+  solve_seconds were measured on a 2-core machine shared with other jobs (load average about 7).
+"""
+
 CASE_COLUMNS = ("frequency", "J", "J1", "J2", "tracking_share", "max_u_flexor", "max_u_extensor",
                 "mean_a_flexor", "mean_a_extensor", "max_fiber_speed", "rms_error_deg", "amplitude_ratio",
                 "constraint_violation", "solve_seconds", "starts", "J_spread")
@@ -120,7 +156,5 @@ def write_report(doc: dict[str, Any], figures: dict[str, str], path: Path) -> No
             "| c | A | -3 dB bandwidth (Hz) | attenuation at 6 Hz (dB) |", "|---|---|---|---|"]
     out += [f"| {p['c']:g} | {p['A']:g} | {_fmt(p['bandwidth_3db_hz'])} | {_fmt(p['attenuation_6hz_db'])} |"
             for p in doc["frequency_response"]["operating_points"]]
-    notes = Path(__file__).with_name("report_notes.md")
-    if notes.is_file():
-        out += ["", notes.read_text()]
+    out += ["", NOTES]
     path.write_text("\n".join(out) + "\n")
