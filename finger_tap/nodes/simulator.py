@@ -68,7 +68,7 @@ class Simulator(FingerTapNode):
         self.tick_rate = self._rate("tick_rate", 1000.0, "wall-clock wake-ups per s when paced, Hz")
         self.rtf = float(self.declare("real_time_factor", 1.0, "simulated s per wall s; 0 = lockstep"))
         self.window_ns = round(NS * float(self.declare(
-            "lockstep_window", 0.05, "simulated s of commands the generator sends per /clock step in lockstep")))
+            "lockstep_window", 0.2, "simulated s of commands the generator sends per /clock step in lockstep")))
         self.publish_clock = bool(self.declare("publish_clock", False, "publish /clock (rosgraph_msgs/Clock)"))
         if not (math.isfinite(self.rtf) and 0.0 <= self.rtf <= 1000.0):
             raise ParameterError(f"node 'simulator': 'real_time_factor' must be in [0, 1000], got {self.rtf!r}")
