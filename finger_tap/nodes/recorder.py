@@ -2,8 +2,8 @@
 
 It records the topics it is asked for (parameter ``topics``, relative names resolved in the
 node's namespace; default: every topic of the finger_tap contract) as serialized messages. The
-contract's topics are subscribed at once (their types are known), so a bring-up is recorded from
-its first message; others when discovery finds a publisher. Once publishers appear, each
+contract's topics are subscribed at once (their types are known), so it listens before the
+nodes start; others when discovery finds a publisher. Once publishers appear, each
 subscription's QoS is adapted to their offers as ``ros2 bag record`` does (reliable /
 transient-local only if every publisher offers it). Each file channel is created at the topic's
 first message with the publishers' offered QoS. Every message goes to the sinks:
@@ -44,7 +44,7 @@ DEFAULT_TOPICS = (
     "excitation_coefficients", "tracking_cost", "/clock",
 )
 #: Types of the contract topics (by last name component): subscribed at start, before any publisher
-#: appears, so a bring-up is recorded from its first message; reliable, and latched for the coefficients.
+#: appears; reliable, and latched for the coefficients.
 CONTRACT_TYPES = {
     "joint_states": "sensor_msgs/msg/JointState", "desired_joint_states": "sensor_msgs/msg/JointState",
     "muscle_excitation": "std_msgs/msg/Float64MultiArray", "muscle_states": "std_msgs/msg/Float64MultiArray",
