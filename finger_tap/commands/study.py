@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -24,6 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="last frequency of the sweep, Hz (default 7.5; 10 extends it)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global search (default 0)")
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
+    p.add_argument("--report-only", action="store_true",
+                   help="solve nothing: redo the frequency response, figures and REPORT.md from DIR/study.json")
     p.set_defaults(func=run)
 
 
@@ -37,6 +40,14 @@ def run(args: argparse.Namespace) -> int:
     base = parameters_from(args)
     plan = StudyPlan.make(base, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
     out = Path(args.out)
+    if args.report_only:
+        path = out / "study.json"
+        try:
+            document = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError(f"--report-only needs a readable {path}: {exc}") from None
+        finish(base, document, out, print)
+        return 0
     out.mkdir(parents=True, exist_ok=True)
 
     def say(line: str) -> None:
