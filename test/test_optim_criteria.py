@@ -11,14 +11,17 @@ def sweep(max_u, rms_deg, j2):
 
 
 def test_criteria_pick_the_last_passing_frequency_and_the_knee():
-    records = sweep([0.2, 0.5, 0.9, 1.0, 1.0], [0.1, 0.5, 1.0, 2.5, 6.0], [1e-5, 2e-5, 4e-5, 1e-3, 1e-2])
+    records = sweep([0.2, 0.5, 0.9, 1.0, 1.0, 1.0], [0.1, 0.5, 1.0, 2.5, 6.0, 9.0],
+                    [1e-4, 3e-4, 6e-4, 1e-3, 3e-3, 1e-2])
     assert unsaturated(records) == 3.0
     assert tracking(records) == 3.0  # 10 % of 0.31 rad = 1.78 deg
-    assert j2_knee(records) == 3.0  # slope of log J2 jumps after 3 Hz
+    assert j2_knee(records) == 3.5  # log J2 slopes 0.95, 0.6, 0.44, then 0.95: growth speeds up from 3.5 Hz
     table = max_tapping_frequency(records, records[:2])
     assert set(table) == {"unsaturated_excitation", "tracking_error", "j2_knee"}
     assert all("definition" in v and "value" in v for v in table.values())
     assert table["j2_knee"]["value_small_amplitude"] is None  # two points: no knee
+    assert table["unsaturated_excitation"]["at_sweep_end_small_amplitude"]  # never saturated in 2-2.5 Hz
+    assert not table["unsaturated_excitation"]["at_sweep_end"]
 
 
 def test_criteria_when_never_or_always_met():
@@ -27,3 +30,4 @@ def test_criteria_when_never_or_always_met():
     assert tracking(saturated) is None
     easy = sweep([0.1, 0.2, 0.3], [0.1, 0.1, 0.1], [1e-6, 1e-6, 1e-6])
     assert unsaturated(easy) == 3.0
+    assert j2_knee(easy) is None  # flat: no knee

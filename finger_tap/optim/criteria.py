@@ -49,13 +49,18 @@ def tracking(records: Sequence[dict[str, Any]]) -> float | None:
 
 
 def j2_knee(records: Sequence[dict[str, Any]]) -> float | None:
-    """Frequency of the largest increase in slope of log10 J2 against frequency (the knee)."""
+    """Where log10 J2 turns from decelerating to accelerating growth: the end of its flattest segment.
+
+    The segment (between neighbouring sweep frequencies) of smallest slope, among those a
+    segment follows, must be followed by a steeper one; None otherwise.
+    """
     if len(records) < 3:
         return None
     f = np.array([r["frequency"] for r in records])
     y = np.log10(np.maximum([r["J2"] for r in records], 1e-300))
     slope = np.diff(y) / np.diff(f)
-    return float(f[1 + int(np.argmax(np.diff(slope)))])
+    i = int(np.argmin(slope[:-1]))
+    return float(f[i + 1]) if slope[i + 1] > slope[i] else None
 
 
 CRITERIA = (
@@ -64,13 +69,24 @@ CRITERIA = (
     Criterion("tracking_error",
               f"highest frequency up to which the rms tracking error is at most {TRACKING_FRACTION:.0%} of the "
               "amplitude", tracking),
-    Criterion("j2_knee", "frequency where the slope of log10 J2 against frequency increases most (knee of J2)",
-              j2_knee),
+    Criterion("j2_knee", "knee of J2: the frequency where the growth of log10 J2 against frequency stops "
+              "slowing and starts speeding up (end of its flattest segment)", j2_knee),
 )
 
 
 def max_tapping_frequency(sweep: Sequence[dict[str, Any]], small_amplitude: Sequence[dict[str, Any]]
                           ) -> dict[str, dict[str, Any]]:
-    """``{criterion: {definition, value, value_small_amplitude}}`` (Hz, None if never met)."""
-    return {c.name: {"definition": c.definition, "value": c.rule(sweep),
-                     "value_small_amplitude": c.rule(small_amplitude)} for c in CRITERIA}
+    """``{criterion: {definition, value, value_small_amplitude, *_at_sweep_end}}`` (Hz, None if never met).
+
+    ``at_sweep_end`` is True when the value is the sweep's last frequency, i.e. the limit
+    lies at or beyond it (a lower bound, not a measurement).
+    """
+    table = {}
+    for c in CRITERIA:
+        entry: dict[str, Any] = {"definition": c.definition}
+        for suffix, records in (("", sweep), ("_small_amplitude", small_amplitude)):
+            value = c.rule(records)
+            entry[f"value{suffix}"] = value
+            entry[f"at_sweep_end{suffix}"] = bool(records) and value == records[-1]["frequency"]
+        table[c.name] = entry
+    return table

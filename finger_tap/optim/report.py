@@ -55,6 +55,12 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _limit(entry: dict[str, Any], suffix: str) -> str:
+    """A criterion's value, as ">= f" when it is only the sweep's end."""
+    value = _fmt(entry[f"value{suffix}"])
+    return f">= {value}" if entry.get(f"at_sweep_end{suffix}") else value
+
+
 def _table(records: list[dict[str, Any]], columns: tuple[str, ...] = CASE_COLUMNS) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in records]
@@ -70,7 +76,7 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     sweep, small = doc["sweep"], doc["small_amplitude"]
     mtf = doc["max_tapping_frequency"]
     rows: list[tuple[str, str, str, str]] = []
-    values = ", ".join(f"{k}: {_fmt(v['value'])} Hz" for k, v in mtf.items())
+    values = ", ".join(f"{k}: {_limit(v, '')} Hz" for k, v in mtf.items())
     first_sat = next((r["frequency"] for r in sweep if r["max_u_extensor"] >= 0.995), None)
     unsat = mtf["unsaturated_excitation"]["value"]
     rows.append(("Maximum tapping frequency", "about 6 Hz (experiments 6.25-6.6 Hz)", values,
@@ -110,12 +116,12 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     if r6 is not None:
         speed = r6["max_fiber_speed"]
         rows.append(("Fibre shortening speed at about 6 Hz", "up to 117 mm/s (0.66 L_opt/s)",
-                     f"max |v_ce| {speed * 1e3:.0f} mm/s ({speed / 0.178:.2f} L_opt/s)",
+                     f"max fibre speed {speed * 1e3:.0f} mm/s ({speed / 0.178:.2f} L_opt/s)",
                      "agrees" if 0.08 <= speed <= 0.16 else "differs"))
     if small:
         rows.append(("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
                      "about 7.5 Hz, co-contraction",
-                     "; ".join(f"{k}: {_fmt(v['value_small_amplitude'])} Hz" for k, v in mtf.items())
+                     "; ".join(f"{k}: {_limit(v, '_small_amplitude')} Hz" for k, v in mtf.items())
                      + "; max u at the highest frequency: "
                      f"flex {small[-1]['max_u_flexor']:.2f}, ext {small[-1]['max_u_extensor']:.2f}",
                      "agrees" if (mtf["tracking_error"]["value_small_amplitude"] or 0)
@@ -144,8 +150,9 @@ def write_report(doc: dict[str, Any], figures: dict[str, str], path: Path) -> No
     out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in claims(doc)]
     out += ["", "## Maximum tapping frequency", "", "| criterion | definition | A = 0.31 rad | A = 25 % |",
             "|---|---|---|---|"]
-    out += [f"| {k} | {v['definition']} | {_fmt(v['value'])} | {_fmt(v['value_small_amplitude'])} |"
+    out += [f"| {k} | {v['definition']} | {_limit(v, '')} | {_limit(v, '_small_amplitude')} |"
             for k, v in doc["max_tapping_frequency"].items()]
+    out += ["", ">= marks a criterion never failed within the sweep: the limit is at or beyond its last frequency."]
     out += ["", "## Figures", ""]
     out += [f"### {title}\n\n![{title}]({name})\n" for title, name in figures.items()]
     for group in ("sweep", "small_amplitude", "mass_50", "specific_tension"):
