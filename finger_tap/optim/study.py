@@ -102,9 +102,9 @@ class StudyPlan:
         return [
             *(Case("sweep", f, self.amplitude) for f in _coarse_first(self.frequencies)),
             Case("mass_50", 2.0, self.amplitude, mass_scale=0.5),
-            *(Case("small_amplitude", f, small) for f in _coarse_first(self.small_amplitude_frequencies)),
             *(Case("specific_tension", f, self.amplitude, specific_tension=s)
               for f in self.tension_frequencies for s in self.tensions),
+            *(Case("small_amplitude", f, small) for f in _coarse_first(self.small_amplitude_frequencies)),
         ]
 
     def describe(self) -> dict[str, Any]:
