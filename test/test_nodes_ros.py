@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -122,3 +124,13 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
     assert abs(before - 6.0) < 0.2 and abs(after - 5.0) < 0.2, (before, after)
     assert load_coefficients(tmp_path / "coefficients.yaml").frequency == 5.0
     assert all(status == 0 for status in group.stop(signal.SIGINT).values())
+
+
+@pytest.mark.parametrize("override, named", [
+    ("finger.mass:=-1.0", "finger.mass"), ("finger.masss:=1.0", "finger.masss"), ("rate:=0.0", "rate")])
+def test_invalid_parameter_is_one_error_line_and_status_2(override, named):
+    res = subprocess.run([sys.executable, "-m", "finger_tap.nodes", "excitation_generator", "--ros-args",
+                          "--params-file", PARAMS, "-p", override], capture_output=True, text=True, timeout=120,
+                         env=ros_environment(unique_domain_id(next(_SALT))))
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "Traceback" not in res.stderr and f"'{named}'" in res.stderr, res.stderr

@@ -8,6 +8,7 @@ and exit status 2 instead of a traceback.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -60,6 +61,13 @@ class FingerTapNode(Node):
         """
         descriptor = ParameterDescriptor(description=description, read_only=read_only, dynamic_typing=not read_only)
         return self.declare_parameter(name, default, descriptor).value
+
+    def declare_rate(self, name: str, default: float, description: str) -> float:
+        """Declare a read-only rate parameter, Hz, checked to be in (0, 1e5]."""
+        value = float(self.declare(name, default, description))
+        if not (math.isfinite(value) and 0.0 < value <= 100_000.0):
+            raise ParameterError(f"node '{self.get_name()}': '{name}' must be in (0, 1e5] Hz, got {value!r}")
+        return value
 
     def close(self) -> None:
         """Log the rejected-message count; subclasses stop their workers here too."""

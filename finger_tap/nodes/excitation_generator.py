@@ -27,7 +27,6 @@ from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
 from finger_tap.model.excitation import Excitation, load_coefficients
-from finger_tap.model.parameters import ParameterError
 from finger_tap.nodes.common import LATCHED_QOS, STREAM_QOS, FingerTapNode, main_for
 from finger_tap.ros.messages import (
     MessageError,
@@ -47,11 +46,9 @@ class ExcitationGenerator(FingerTapNode):
 
     def __init__(self, **kwargs: object):
         super().__init__("excitation_generator", **kwargs)
-        self.rate = float(self.declare("rate", 1000.0, "samples per second of muscle_excitation, Hz"))
+        self.rate = self.declare_rate("rate", 1000.0, "samples per second of muscle_excitation, Hz")
         path = self.declare("coefficients_file", "", "coefficient YAML (paper form) to start with; '' waits "
                             "for excitation_coefficients")
-        if not (math.isfinite(self.rate) and 0.0 < self.rate <= 100_000.0):
-            raise ParameterError(f"node 'excitation_generator': 'rate' must be in (0, 1e5] Hz, got {self.rate!r}")
         self.active: Excitation | None = None
         self.pending: Excitation | None = None
         self.period_ns = round(NS / self.rate)  #: sample spacing on the node clock, ns

@@ -26,7 +26,7 @@ from std_msgs.msg import Float64MultiArray
 
 from finger_tap.errors import InputError
 from finger_tap.model.excitation import save_coefficients
-from finger_tap.model.parameters import Parameters
+from finger_tap.model.parameters import ParameterError, Parameters
 from finger_tap.model.simulation import total_cost
 from finger_tap.nodes.common import LATCHED_QOS, STREAM_QOS, FingerTapNode, drain, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
@@ -59,7 +59,7 @@ class Optimizer(FingerTapNode):
         cost_rate = float(self.declare("cost_rate", 10.0, "tracking_cost messages per wall s, Hz"))
         solve_on_start = bool(self.declare("solve_on_start", True, "solve once at start"))
         if self.cost_cycles < 1 or not cost_rate > 0.0:
-            raise InputError("node 'optimizer': 'cost_cycles' must be >= 1 and 'cost_rate' > 0 Hz")
+            raise ParameterError("node 'optimizer': 'cost_cycles' must be >= 1 and 'cost_rate' > 0 Hz")
         self.task = self._task_parameters({})
 
         self._lock = threading.Lock()

@@ -50,7 +50,7 @@ from finger_tap.ros.messages import (
 
 NS = 1_000_000_000
 #: Paced mode: with no command for this long (wall, s) the last one is held and time goes on.
-STALE_COMMAND = 0.1
+STALE_COMMAND = 0.5
 #: Paced mode re-anchors to the wall clock when it falls this far behind, ns.
 MAX_LAG_NS = NS
 #: With no command for this long (wall, s), /clock is sent again (its subscribers are best effort).
@@ -62,10 +62,11 @@ class Simulator(FingerTapNode):
 
     def __init__(self, **kwargs: object):
         super().__init__("simulator", **kwargs)
-        self.publish_rate = self._rate("publish_rate", 1000.0, "joint_states and muscle_states per simulated s, Hz")
-        self.command_rate = self._rate("command_rate", 1000.0, "muscle_excitation samples per simulated s "
-                                       "(the generator's rate), Hz; each is held for 1/command_rate")
-        self.tick_rate = self._rate("tick_rate", 1000.0, "wall-clock wake-ups per s when paced, Hz")
+        self.publish_rate = self.declare_rate("publish_rate", 1000.0,
+                                              "joint_states and muscle_states per simulated s, Hz")
+        self.command_rate = self.declare_rate("command_rate", 1000.0, "muscle_excitation samples per simulated s "
+                                              "(the generator's rate), Hz; each is held for 1/command_rate")
+        self.tick_rate = self.declare_rate("tick_rate", 1000.0, "wall-clock wake-ups per s when paced, Hz")
         self.rtf = float(self.declare("real_time_factor", 1.0, "simulated s per wall s; 0 = lockstep"))
         self.window_ns = round(NS * float(self.declare(
             "lockstep_window", 0.2, "simulated s of commands the generator sends per /clock step in lockstep")))
@@ -116,12 +117,6 @@ class Simulator(FingerTapNode):
         """Load the compiled model functions now, not in the first (timed) wake-up."""
         x = initial_state(self.params, np.zeros(2))
         muscle_outputs(self.params, np.array([rk4_step(*x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.h, self._p)]))
-
-    def _rate(self, name: str, default: float, description: str) -> float:
-        value = float(self.declare(name, default, description))
-        if not (math.isfinite(value) and 0.0 < value <= 100_000.0):
-            raise ParameterError(f"node 'simulator': '{name}' must be in (0, 1e5] Hz, got {value!r}")
-        return value
 
     def on_excitation(self, msg: Float64MultiArray) -> None:
         """Queue this and every waiting command, then integrate what may be integrated."""
