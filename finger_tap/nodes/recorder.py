@@ -13,8 +13,8 @@ first message with the publishers' offered QoS. Every message goes to the sinks:
 Log time is the receive time on the node's clock (simulation time under ``use_sim_time``);
 publish time is the same (rclpy's events executor, which keeps up with several kHz, does not
 deliver the DDS message info). SIGINT or SIGTERM stops discovery, takes what the
-middleware has already received (until nothing arrives for 0.2 s; at most ``drain_timeout`` s,
-default 5) and closes the file; SIGKILL leaves every completed chunk readable (see
+middleware has already received (until four 50 ms waits in a row find nothing; at most
+``drain_timeout`` s, default 5) and closes the file; SIGKILL leaves every completed chunk readable (see
 :func:`finger_tap.io.mcap_bag.read_bag`).
 On exit it prints one line per topic: messages received and written.
 """
@@ -52,8 +52,8 @@ CONTRACT_TYPES = {
     "clock": "rosgraph_msgs/msg/Clock",
 }
 LATCHED_TOPICS = frozenset({"excitation_coefficients"})
-#: s without a message that ends the drain after SIGINT/SIGTERM.
-DRAIN_QUIET = 0.2
+#: Consecutive 50 ms waits without a message that end the drain after SIGINT/SIGTERM.
+DRAIN_IDLE = 4
 
 
 def offer_from_qos(profile: QoSProfile) -> QosOffer:
@@ -98,7 +98,7 @@ class Recorder(Node):
         topics = self.declare_parameter("topics", list(DEFAULT_TOPICS)).value
         chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
         compression = self.declare_parameter("compression", "zstd").value
-        self._depth = int(self.declare_parameter("queue_depth", 1000).value)
+        self._depth = int(self.declare_parameter("queue_depth", 5000).value)
         period = float(self.declare_parameter("discovery_period", 0.1).value)
         live = bool(self.declare_parameter("rerun", False).value)
         rerun_url = self.declare_parameter("rerun_url", "rerun+http://127.0.0.1:9876/proxy").value
@@ -225,13 +225,13 @@ def main(args: list[str] | None = None) -> int:
         while not stop:
             executor.spin_once(timeout_sec=0.1)
         node.stop_discovery()
-        # drain: until nothing has arrived for DRAIN_QUIET s, or drain_timeout s in all
-        deadline = time.monotonic() + node.drain_timeout
-        seen, quiet_since = node.received.total(), time.monotonic()
-        while time.monotonic() < min(deadline, quiet_since + DRAIN_QUIET):
-            executor.spin_once(timeout_sec=0.02)
-            if node.received.total() != seen:
-                seen, quiet_since = node.received.total(), time.monotonic()
+        # drain: until DRAIN_IDLE waits in a row found nothing to take (counted in waits, not wall
+        # time, so a process starved by a busy machine does not stop early), at most drain_timeout s
+        deadline, idle = time.monotonic() + node.drain_timeout, 0
+        while idle < DRAIN_IDLE and time.monotonic() < deadline:
+            seen = node.received.total()
+            executor.spin_once(timeout_sec=0.05)
+            idle = idle + 1 if node.received.total() == seen else 0
     finally:
         node.close()
         node.destroy_node()
