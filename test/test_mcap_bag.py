@@ -132,3 +132,11 @@ def test_writer_rejects_bad_settings(tmp_path):
         BagWriter(tmp_path / "a.mcap", chunk_size=0)
     with pytest.raises(InputError, match="compression"):
         BagWriter(tmp_path / "b.mcap", compression="gzip")
+
+
+def test_replay_reads_muscle_states_in_the_nodes_layout():
+    """runs.py's field order (no ROS import on the replay path) is the nodes' own."""
+    from finger_tap.io.runs import MUSCLE_STATE_FIELDS
+    from finger_tap.ros.messages import MUSCLE_STATE_FIELDS as NODES
+
+    assert MUSCLE_STATE_FIELDS == NODES

@@ -2,7 +2,8 @@
 
 ``python -m finger_tap.io.synthetic --rate 1000 --duration 3`` simulates the example coefficient
 file offline and publishes the trajectory on the finger_tap topics (issue 4's message layouts),
-paced by the wall clock at ``--rate`` Hz, with header stamps and ``/clock`` = simulation time.
+built with ``finger_tap.ros.messages`` as the nodes build theirs, paced by the wall clock at
+``--rate`` Hz, with header stamps and ``/clock`` = simulation time.
 Before the first message it waits until every publisher (or those named by ``--match``) is matched
 by ``--subscribers`` subscriptions and prints ``{"matched": true}``; after the last it waits for
 every reliable message to be acknowledged and prints ``{"published": {topic: count}, ...}``.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -28,11 +30,19 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from finger_tap.io.mcap_bag import DEFAULT_CHUNK_SIZE, BagWriter, QosOffer
-from finger_tap.io.runs import MUSCLE_STATE_FIELDS, running_cost
+from finger_tap.io.runs import running_cost
 from finger_tap.model import Parameters, Trajectory, load_coefficients, load_parameters, simulate
+from finger_tap.ros.messages import (
+    coefficients_message,
+    cost_message,
+    excitation_message,
+    joint_state_message,
+    muscle_states_message,
+    set_stamp,
+)
 
 #: Topics at the tick rate (the /clock and cost topics have their own rates below).
 FAST_TOPICS = ("joint_states", "desired_joint_states", "muscle_excitation", "muscle_states", "/clock")
@@ -41,22 +51,6 @@ ALL_TOPICS = (*FAST_TOPICS, "tracking_cost", "excitation_coefficients")
 #: tracking_cost is published every this many ticks.
 COST_EVERY = 100
 EXAMPLE_COEFFICIENTS = Path(__file__).resolve().parents[2] / "config" / "example_coefficients.yaml"
-
-
-def stamp(t: float) -> Time:
-    """builtin_interfaces/Time of t s."""
-    sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
-    return Time(sec=int(sec), nanosec=int(nsec))
-
-
-def layout_array(data: np.ndarray, dims: Sequence[tuple[str, int]]) -> Float64MultiArray:
-    """Float64MultiArray with row-major labelled dimensions."""
-    msg = Float64MultiArray(data=[float(x) for x in np.ravel(data)])
-    stride = int(np.prod([size for _, size in dims]))
-    for label, size in dims:
-        msg.layout.dim.append(MultiArrayDimension(label=label, size=size, stride=stride))
-        stride //= size
-    return msg
 
 
 def trajectory(rate: float, duration: float,
@@ -84,6 +78,7 @@ class Samples:
             raise ValueError(f"unknown topics {sorted(unknown)}; choose from {ALL_TOPICS}")
         self.traj = traj
         self.topics = tuple(topics)
+        self.params = params
         self.cost = running_cost(traj, params)
         self.epoch = epoch
 
@@ -91,28 +86,32 @@ class Samples:
         return self.traj.t.size
 
     def coefficients(self) -> Float64MultiArray:
-        """The (placeholder) latched excitation_coefficients message."""
-        return layout_array(np.arange(32.0), [("coefficients", 32)])
+        """The latched excitation_coefficients message: the example coefficient file, at the task amplitude."""
+        return coefficients_message(load_coefficients(EXAMPLE_COEFFICIENTS), self.params.task.amplitude)
 
     def row(self, i: int) -> list[tuple[str, object]]:
         """(topic, message) of sample ``i`` for every selected topic due at this sample."""
-        tr = self.traj
-        t = stamp(self.epoch + tr.t[i])
-        js = JointState(name=["mcp"], position=[float(tr.theta[i])], velocity=[float(tr.omega[i])],
-                        effort=[float(tr.muscle_torque[i])])
-        js.header.stamp = t
-        desired = JointState(name=["mcp"], position=[float(tr.theta_desired[i])])
-        desired.header.stamp = t
-        states = np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
-                                  tr.fiber_velocity[i], tr.tendon_force[i]])
-        out = {
-            "joint_states": js, "desired_joint_states": desired,
-            "muscle_excitation": layout_array(tr.excitation[i], [("muscle", 2)]),
-            "muscle_states": layout_array(states, [("muscle", 2), ("field", len(MUSCLE_STATE_FIELDS))]),
-            "/clock": Clock(clock=t),
-        }
+        tr, task = self.traj, self.params.task
+        ns = round((self.epoch + tr.t[i]) * 1e9)
+        js = joint_state_message()
+        js.position[0], js.velocity[0] = float(tr.theta[i]), float(tr.omega[i])
+        js.effort[0] = float(tr.muscle_torque[i])
+        set_stamp(js, ns)
+        desired = joint_state_message()
+        phase = 2.0 * math.pi * task.frequency * tr.t[i]
+        desired.position[0] = float(tr.theta_desired[i])
+        desired.velocity[0] = float(task.amplitude * 2.0 * math.pi * task.frequency * math.cos(phase))
+        set_stamp(desired, ns)
+        excitation = excitation_message()
+        excitation.data = [float(u) for u in tr.excitation[i]]
+        states = muscle_states_message()
+        states.data = [float(x) for x in np.column_stack([tr.excitation[i], tr.activation[i], tr.fiber_length[i],
+                                                          tr.fiber_velocity[i], tr.tendon_force[i]]).ravel()]
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        out = {"joint_states": js, "desired_joint_states": desired, "muscle_excitation": excitation,
+               "muscle_states": states, "/clock": Clock(clock=Time(sec=sec, nanosec=nanosec))}
         if i % COST_EVERY == 0:
-            out["tracking_cost"] = layout_array(self.cost[i], [("cost", 3)])
+            out["tracking_cost"] = cost_message(*self.cost[i])
         return [(name, msg) for name, msg in out.items() if name in self.topics]
 
 
