@@ -30,6 +30,12 @@ the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) 
   stores and returns energy, which helps at high frequency), and the optimizer itself (the
   paper's GA + fmincon may have stopped at a higher local minimum; the problem has many, see
   docs/OPTIMIZATION.md).
+* **Small amplitude.** At 25 % of the amplitude every torque the muscles must give is about a
+  quarter (inertia and the oscillating part of gravity scale with A), so the excitations needed stay
+  far from saturation; the 6 Hz attenuation of activation dynamics (0.63) is made up by a larger
+  excitation swing, and the optimizer keeps doing so until u would have to exceed 1. That is why
+  finger_tap finds no limit within the sweep, while the paper reports one near 7.5 Hz (it does not
+  state its criterion there); the limit finger_tap would find lies where the excitation saturates.
 * **Activation dynamics.** Identical law (MODEL.md section 4), identical numbers at the paper's
   operating point; the response depends on the operating point because the time constant depends
   on a and on the sign of u - a.
@@ -119,13 +125,20 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
                      f"max fibre speed {speed * 1e3:.0f} mm/s ({speed / 0.178:.2f} L_opt/s)",
                      "agrees" if 0.08 <= speed <= 0.16 else "differs"))
     if small:
+        track = mtf["tracking_error"]
+        higher = (track["value_small_amplitude"] or 0) > (track["value"] or 0) or (
+            track["at_sweep_end_small_amplitude"] and small[-1]["frequency"] > sweep[-1]["frequency"])
+        top = small[-1]
+        limit = ("no limit found up to " f"{top['frequency']:g} Hz" if track["at_sweep_end_small_amplitude"]
+                 else f"limit {track['value_small_amplitude']:g} Hz")
         rows.append(("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
                      "about 7.5 Hz, co-contraction",
                      "; ".join(f"{k}: {_limit(v, '_small_amplitude')} Hz" for k, v in mtf.items())
-                     + "; max u at the highest frequency: "
-                     f"flex {small[-1]['max_u_flexor']:.2f}, ext {small[-1]['max_u_extensor']:.2f}",
-                     "agrees" if (mtf["tracking_error"]["value_small_amplitude"] or 0)
-                     > (mtf["tracking_error"]["value"] or 0) else "differs"))
+                     + f"; at {top['frequency']:g} Hz: rms {top['rms_error_deg']:.2f} deg, max u flex "
+                     f"{top['max_u_flexor']:.2f}, ext {top['max_u_extensor']:.2f}, mean a flex "
+                     f"{top['mean_a_flexor']:.3f}, ext {top['mean_a_extensor']:.3f}",
+                     ("higher frequencies: agrees; " if higher else "higher frequencies: differs; ")
+                     + f"{limit} (paper about 7.5 Hz)"))
     tension = doc["specific_tension"]
     if tension:
         text = "; ".join(f"{r['frequency']:g} Hz, {r['specific_tension']:g} N/cm^2: J2 {r['J2']:.3g}, rms "
