@@ -21,9 +21,10 @@ _SALT = iter(range(500, 1000))
 ALL_ZERO = "exit status: simulator 0, excitation_generator 0, optimizer 0"
 
 
-def bringup(tmp_path: Path, *args: str) -> subprocess.Popen:
+def bringup(tmp_path: Path, *args: str, coefficients: str | None = COEFFICIENTS) -> subprocess.Popen:
     env = ros_environment(unique_domain_id(next(_SALT)))
-    return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "bringup", "--coefficients", COEFFICIENTS,
+    source = ["--coefficients", coefficients] if coefficients else []
+    return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "bringup", *source,
                              "--run-dir", str(tmp_path / "run"), *args], cwd=tmp_path, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
 
@@ -52,6 +53,15 @@ def test_live_motion_matches_the_offline_simulation(tmp_path, processes, rtf):
     assert proc.returncode == 0, output
     assert "stopped (end of --duration)" in output and ALL_ZERO in output, output
     assert difference_rms(output) < 0.5
+
+
+def test_optimizer_solving_at_start_drives_the_motion(tmp_path, processes):
+    proc = bringup(tmp_path, "--frequency", "5", "--quick", "--duration", "1.5", coefficients=None)
+    processes.append(proc)
+    output, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0 and ALL_ZERO in output, output
+    assert difference_rms(output) < 0.5
+    assert (tmp_path / "run" / "coefficients.yaml").is_file()
 
 
 @pytest.mark.parametrize("sig, reason", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")],

@@ -175,8 +175,8 @@ def summary(observer: Observer, excitation: Excitation | None, params: Parameter
         print("no motion to compare (no coefficients or no joint_states received)")
         return
     if observer.theta[0] != 0.0:
-        print("the first joint_states received is not the initial state (motion started before the observer "
-              "matched): comparison skipped")
+        print(f"the first joint_states received (t = {observer.stamps[0] * 1e-9:.6f} s, theta = {observer.theta[0]:.6g}"
+              " rad) is not the initial state (motion started before the observer matched): comparison skipped")
         return
     if end < len(observer.stamps):
         print(f"a new coefficient set arrived after {end} samples: comparing the first set's stretch only")

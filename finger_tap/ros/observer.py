@@ -37,6 +37,8 @@ class Observer(Node):
         self.joint_sub = self.create_subscription(JointState, "joint_states", self._on_joint, STREAM_QOS)
         self.create_subscription(Float64MultiArray, "excitation_coefficients", self._on_coefficients, LATCHED_QOS)
         self.create_subscription(Float64MultiArray, "tracking_cost", self._on_cost, 10)
+        # decoding a coefficient set evaluates the series: load it now, not while 1 kHz streams queue up
+        Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
 

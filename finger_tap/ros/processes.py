@@ -34,9 +34,9 @@ def _ros_value(value: Any) -> str:
     """A parameter value as ``-p name:=value`` reads it (YAML)."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+    if isinstance(value, str):  # YAML-quoted: '' stays a string (rcl rejects an empty value), so does 'true'
+        return "'" + value.replace("'", "''") + "'"
+    return repr(value) if isinstance(value, float) else str(value)
 
 
 @dataclass(frozen=True)
