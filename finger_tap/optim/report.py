@@ -129,8 +129,12 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         higher = (track["value_small_amplitude"] or 0) > (track["value"] or 0) or (
             track["at_sweep_end_small_amplitude"] and small[-1]["frequency"] > sweep[-1]["frequency"])
         top = small[-1]
-        limit = ("no limit found up to " f"{top['frequency']:g} Hz" if track["at_sweep_end_small_amplitude"]
-                 else f"limit {track['value_small_amplitude']:g} Hz")
+        if track["at_sweep_end_small_amplitude"]:
+            limit = f"no limit found up to {top['frequency']:g} Hz"
+        elif track["value_small_amplitude"] is None:
+            limit = f"tracking fails from {small[0]['frequency']:g} Hz"
+        else:
+            limit = f"limit {track['value_small_amplitude']:g} Hz"
         rows.append(("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
                      "about 7.5 Hz, co-contraction",
                      "; ".join(f"{k}: {_limit(v, '_small_amplitude')} Hz" for k, v in mtf.items())
