@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from finger_tap.commands.bringup import node_processes
 from finger_tap.model import load_coefficients
@@ -97,10 +98,13 @@ def test_bad_messages_are_counted_and_do_not_stop_the_simulator(loop, tmp_path):
 
 
 def _frequency(t: np.ndarray, theta: np.ndarray) -> float:
-    """Motion frequency from upward crossings of theta's mean, Hz."""
-    x = theta - theta.mean()
-    up = t[1:][(x[:-1] < 0) & (x[1:] >= 0)]
-    return (len(up) - 1) / (up[-1] - up[0])
+    """Dominant frequency of the angular velocity (the open loop drifts slowly in theta), Hz."""
+    grid = np.arange(t[0], t[-1], 1e-3)
+    omega = np.diff(np.interp(grid, t, theta)) / 1e-3
+    spectrum = np.abs(np.fft.rfft((omega - omega.mean()) * np.hanning(omega.size), n=16 * omega.size))
+    f = np.fft.rfftfreq(16 * omega.size, 1e-3)
+    band = (f > 1.0) & (f < 20.0)
+    return float(f[band][np.argmax(spectrum[band])])
 
 
 def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
@@ -134,3 +138,30 @@ def test_invalid_parameter_is_one_error_line_and_status_2(override, named):
                          env=ros_environment(unique_domain_id(next(_SALT))))
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stderr and f"'{named}'" in res.stderr, res.stderr
+
+
+def test_reset_restarts_from_the_initial_state(loop, tmp_path):
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS)
+    wait_motion(observer, group, 0.5)
+    client = observer.create_client(Trigger, "/simulator/reset")
+    assert client.wait_for_service(timeout_sec=60)
+    future = client.call_async(Trigger.Request())
+    assert observer.spin_until(future.done, 60) and future.result().success, future.result()
+    wait_motion(observer, group, 0.2)
+    assert observer.theta[1:].count(0.0) >= 1, "a joint_states with the initial theta = 0 after the reset"
+
+
+def test_newer_request_supersedes_a_running_solve(loop, tmp_path):
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=COEFFICIENTS, quick=True)
+    wait_motion(observer, group, 0.2)
+    client = AsyncParameterClient(observer, "optimizer")
+    assert client.wait_for_services(timeout_sec=60)
+    for frequency in (5.0, 4.0):
+        future = client.set_parameters([Parameter("frequency", value=frequency)])
+        assert observer.spin_until(future.done, 60) and future.result().results[0].successful
+    assert observer.spin_until(lambda: bool(observer.coefficients), 600)
+    # sets are published in request order, so a 5 Hz one that escaped the cancel would have come first
+    assert [e.frequency for _, e in observer.coefficients] == [4.0]
+    assert "solve for 5 Hz superseded" in group.log("optimizer")

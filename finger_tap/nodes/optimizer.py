@@ -120,10 +120,10 @@ class Optimizer(FingerTapNode):
             solution = optimize(params, settings=settings, cancel=cancel,
                                 progress=lambda line: self.get_logger().info(line))
         except Cancelled:
-            self.get_logger().info(f"solve for {params.task.frequency:g} Hz superseded")
-            return
+            solution = None
         with self._lock:
-            if cancel.is_set():
+            if solution is None or cancel.is_set():
+                self.get_logger().info(f"solve for {params.task.frequency:g} Hz superseded")
                 return
             self.coefficients_pub.publish(coefficients_message(solution.excitation, params.task.amplitude))
             if self.output_file:
