@@ -69,15 +69,16 @@ def replay(duration: float, workdir: Path) -> None:
     path = workdir / "all_topics.mcap"
     counts = write_bag(path, Samples(traj, params))
     print(f"recording: {sum(counts.values())} messages ({duration:g} s, {path.stat().st_size / 2**20:.1f} MiB)")
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     bag = read_bag(path)
     read_s = time.perf_counter() - start
     run = run_from_topics(bag.topics)
     columns_s = time.perf_counter() - start - read_s
     save_rrd(run, workdir / "all_topics.rrd")
-    total = time.perf_counter() - start
-    print(f"replay in-process: {total:.2f} s (read {read_s:.2f} s, columns {columns_s:.2f} s, "
-          f"Rerun send_columns + save {total - read_s - columns_s:.2f} s); target < 2 s")
+    total, cpu = time.perf_counter() - start, time.process_time() - cpu
+    print(f"replay in-process: {total:.2f} s wall (read {read_s:.2f} s, columns {columns_s:.2f} s, "
+          f"Rerun send_columns + save {total - read_s - columns_s:.2f} s), {cpu:.2f} s CPU of this process "
+          f"(Rerun's threads included; the rest is waiting for a core); target < 2 s")
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "finger_tap.cli", "replay", str(path), "--save",
                     str(workdir / "cli.rrd")], check=True, capture_output=True)
