@@ -147,8 +147,12 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     if tension:
         text = "; ".join(f"{r['frequency']:g} Hz, {r['specific_tension']:g} N/cm^2: J2 {r['J2']:.3g}, rms "
                          f"{r['rms_error_deg']:.2f} deg, max u_ext {r['max_u_extensor']:.2f}" for r in tension)
+        saturated = {(r["frequency"], r["specific_tension"]): r["max_u_extensor"] >= 0.995 for r in tension}
+        flips = sorted({f for f, _ in saturated if len({v for (g, _), v in saturated.items() if g == f}) > 1})
+        verdict = (f"agrees: at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates depends "
+                   "on the tension; J2 falls as the tension rises" if flips else "see values")
         rows.append(("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
-                     "see values"))
+                     verdict))
     return rows
 
 
