@@ -6,6 +6,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 #: The explanations that follow the tables (the modelling choices behind the differences).
 NOTES = """\
 ## Where finger_tap differs from the paper, and why
@@ -149,8 +151,12 @@ def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
                          f"{r['rms_error_deg']:.2f} deg, max u_ext {r['max_u_extensor']:.2f}" for r in tension)
         saturated = {(r["frequency"], r["specific_tension"]): r["max_u_extensor"] >= 0.995 for r in tension}
         flips = sorted({f for f, _ in saturated if len({v for (g, _), v in saturated.items() if g == f}) > 1})
-        verdict = (f"agrees: at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates depends "
-                   "on the tension; J2 falls as the tension rises" if flips else "see values")
+        falls = all(
+            np.all(np.diff([r["J2"] for r in sorted(tension, key=lambda r: r["specific_tension"])
+                            if r["frequency"] == f]) < 0) for f in {r["frequency"] for r in tension})
+        verdict = ("agrees: " + (f"at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates "
+                                 "depends on the tension; " if flips else "")
+                   + ("J2 falls as the tension rises" if falls else "J2 not monotone in the tension"))
         rows.append(("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
                      verdict))
     return rows
