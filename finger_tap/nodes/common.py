@@ -9,7 +9,9 @@ and exit status 2 instead of a traceback.
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -88,6 +90,15 @@ def drain(subscription: Subscription, first: M, handle: Callable[[M], None]) -> 
 
 def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None) -> int:
     """Run one node until SIGINT/SIGTERM (exit 0); bad parameters give one error line and exit 2."""
+    stopping = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        # rclpy's own handler shuts the context down and then calls this one
+        stopping.set()
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     rclpy.init(args=sys.argv if args is None else args)
     node: FingerTapNode | None = None
     executor = SingleThreadedExecutor()
@@ -101,9 +112,10 @@ def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok() and not stopping.is_set():
             raise
-        # a signal shut the context down while the executor was taking a message: a normal stop
+        # a signal arrived while the executor was taking a message (pybind11 then reports the
+        # interrupt as a conversion error) or shut the context down: a normal stop
     finally:
         if node is not None:
             node.close()

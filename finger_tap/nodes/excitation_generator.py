@@ -55,6 +55,9 @@ class ExcitationGenerator(FingerTapNode):
         self.origin_ns = 0  #: node-clock time of phase 0 of the active set, ns
         self.next_index: int | None = None  #: next sample k (at k * period_ns) to publish
         self.first_ns = -1  #: stamp of the first sample of the grid: the series at phase 0, ns
+        # Load the compiled series before the publishers exist: a simulator that sees them matched
+        # expects this node to answer its first /clock at once, not after a cold numba load.
+        Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.excitation_pub = self.create_publisher(Float64MultiArray, "muscle_excitation", STREAM_QOS)
         self.desired_pub = self.create_publisher(type(joint_state_message()), "desired_joint_states", STREAM_QOS)
         self._u_msg = excitation_message()
@@ -64,7 +67,6 @@ class ExcitationGenerator(FingerTapNode):
             self.get_logger().info(f"coefficients from {path}: {self.active.frequency:g} Hz")
         self.coefficients_sub = self.create_subscription(
             Float64MultiArray, "excitation_coefficients", self.on_coefficients, LATCHED_QOS)
-        Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)  # load the compiled series now, not mid-stream
         if self.get_parameter("use_sim_time").value:
             # on sim time every /clock step is a wake-up (a frozen clock would never fire a timer again)
             self._jump = self.get_clock().create_jump_callback(

@@ -55,6 +55,9 @@ STALE_COMMAND = 0.5
 MAX_LAG_NS = NS
 #: With no command for this long (wall, s), /clock is sent again (its subscribers are best effort).
 CLOCK_RETRY = 0.02
+#: Before the first command: with a matched generator but no command for this long (wall, s),
+#: simulation time moves on by one interval so a sim-time generator wakes again.
+FIRST_COMMAND_RETRY = 5.0
 
 
 class Simulator(FingerTapNode):
@@ -93,6 +96,7 @@ class Simulator(FingerTapNode):
         self.sim_ns = self.slot_ns if self.publish_clock else self.get_clock().now().nanoseconds
         self._anchor = (self.sim_ns, time.monotonic_ns())
         self._last_command = time.monotonic()
+        self._matched_at: float | None = None  #: wall time the command subscription first had a publisher
 
         self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
         self.muscle_pub = self.create_publisher(Float64MultiArray, "muscle_states", STREAM_QOS)
@@ -184,11 +188,30 @@ class Simulator(FingerTapNode):
         self._publish_clock()
 
     def on_idle(self) -> None:
-        """With no command for a while, resend /clock (a lost one would stall a sim-time generator)."""
-        if time.monotonic() - self._last_command > CLOCK_RETRY:
+        """With no command for a while, resend /clock (a lost one would stall a sim-time generator).
+
+        Before the first command a sim-time generator publishes only when /clock moves on: if its
+        first samples were lost (sent before this node's subscription matched), time moves on by
+        one interval after :data:`FIRST_COMMAND_RETRY` so it sends the next ones.
+        """
+        now = time.monotonic()
+        if self.x is None and self._matched_at is not None and now - self._matched_at > FIRST_COMMAND_RETRY:
+            self.get_logger().warning("no command since the generator matched: moving /clock on by one interval")
+            self.sim_ns += self.slot_ns
+            self._matched_at = now
+        if now - self._last_command > CLOCK_RETRY:
             self._publish_clock()
 
     def _publish_clock(self) -> None:
+        """Send /clock; before the first command only once a command publisher is matched.
+
+        A sim-time generator sends its first samples on the first /clock it sees: sent before
+        this node's subscription matched them, they would be lost and nothing would move.
+        """
+        if self.x is None and self._matched_at is None:
+            if self.excitation_sub.get_publisher_count() == 0:
+                return
+            self._matched_at = time.monotonic()
         if self.clock_pub is not None:
             self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(self.sim_ns, NS)
             self.clock_pub.publish(self._clock_msg)
