@@ -7,13 +7,13 @@ so the launch file and the bring-up cannot drift apart. Arguments: ``frequency``
 (0 = lockstep), ``rate`` and ``publish_rate`` (Hz), ``quick`` (small solve budget).
 """
 
+from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from finger_tap.commands.bringup import node_processes
 from finger_tap.model.parameters import default_parameters_path
-from launch import LaunchDescription
 
 ARGUMENTS = {
     "frequency": ("6.0", "tapping frequency, Hz"),
