@@ -1,5 +1,6 @@
 """`finger-tap simulate` as a user runs it: the installed console script in a subprocess."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -115,3 +116,15 @@ def test_help_for_every_subcommand():
         sub = finger_tap(name, "--help")
         assert sub.returncode == 0 and "usage: finger-tap " + name in sub.stdout, sub.stderr
     assert "--dt-out" in finger_tap("simulate", "--help").stdout
+
+
+def test_simulate_runs_where_rclpy_cannot_load(tmp_path):
+    # The numerics and the offline commands must not need ROS: with the ROS libraries off the
+    # loader path, rclpy fails to import, and `finger-tap simulate` still works.
+    env = {**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1", "LD_LIBRARY_PATH": ""}
+    probe = subprocess.run([sys.executable, "-c", "import rclpy"], env=env, capture_output=True, timeout=60)
+    assert probe.returncode != 0
+    exe = shutil.which("finger-tap", path=str(Path(sys.executable).parent))
+    res = subprocess.run([exe, "simulate", "--coefficients", str(DATA / "coefficients_2hz.yaml"), "--t-end", "0.1",
+                          "--out", str(tmp_path / "t.csv")], env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr

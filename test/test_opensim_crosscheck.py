@@ -6,6 +6,7 @@ the same initial fibre length, and must agree to integration accuracy.
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,7 +15,12 @@ from finger_tap.model import defaults
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate, contraction, static_fiber_length
 
+_ENVIRONMENT = dict(os.environ)
 osim = pytest.importorskip("opensim")
+# `import opensim` overwrites LD_LIBRARY_PATH (and PATH) in os.environ, which would take the ROS
+# libraries away from every process the rest of the test session starts: put them back.
+os.environ.clear()
+os.environ.update(_ENVIRONMENT)
 osim.Logger.removeFileSink()  # no opensim.log in the working directory
 osim.Logger.setLevelString("Warn")
 

@@ -12,17 +12,18 @@ import argparse
 import math
 import signal
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import rclpy
-from rclpy.signals import SignalHandlerOptions
 
 from finger_tap.commands.common import add_params_argument, parameters_from, positive
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation, Parameters, load_coefficients
 from finger_tap.model.parameters import default_parameters_path
-from finger_tap.ros.observer import Observer, compare_offline
 from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
+
+if TYPE_CHECKING:
+    from finger_tap.ros.observer import Observer
 
 #: Live and offline theta must agree to this RMS, deg (issue 4).
 AGREEMENT_LIMIT = 0.5
@@ -125,6 +126,12 @@ def run(args: argparse.Namespace) -> int:
                            quick=args.quick, run_dir=args.run_dir)
 
     stop = _Stop()
+    # rclpy only here: the other subcommands (and the launch file) must not need it to start
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from finger_tap.ros.observer import Observer
+
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     observer = Observer(params.task.fourier_order)
     group = ProcessGroup(args.run_dir, ros_environment())
@@ -180,6 +187,8 @@ def summary(observer: Observer, excitation: Excitation | None, params: Parameter
         return
     if end < len(observer.stamps):
         print(f"a new coefficient set arrived after {end} samples: comparing the first set's stretch only")
+    from finger_tap.ros.observer import compare_offline
+
     agreement = compare_offline(params, excitation, np.array(observer.stamps[:end]), np.array(observer.theta[:end]),
                                 round(1e9 / args.publish_rate))
     for line in agreement.lines(AGREEMENT_LIMIT):
