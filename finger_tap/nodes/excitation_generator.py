@@ -22,7 +22,7 @@ import math
 import sys
 
 import numpy as np
-from rclpy.clock import JumpThreshold
+from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
@@ -39,6 +39,8 @@ from finger_tap.ros.messages import (
 #: Largest catch-up batch, s of samples; a longer stall, or time going backwards, restarts the grid at "now".
 MAX_CATCH_UP = 1.0
 NS = 1_000_000_000
+#: On sim time, publish_due also runs this often on the steady clock (s).
+RETRY_PERIOD = 0.02
 
 
 class ExcitationGenerator(FingerTapNode):
@@ -72,6 +74,10 @@ class ExcitationGenerator(FingerTapNode):
             self._jump = self.get_clock().create_jump_callback(
                 JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None, on_clock_change=True),
                 post_callback=lambda jump: self.publish_due())
+            # and a slow steady-clock retry: a /clock step taken before the callback was armed
+            # (at start-up) would otherwise leave its samples unsent until the next step
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.retry = self.create_timer(RETRY_PERIOD, self.publish_due, clock=steady)
         else:
             self.timer = self.create_timer(1.0 / self.rate, self.publish_due)
 
