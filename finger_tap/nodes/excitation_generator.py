@@ -69,7 +69,9 @@ class ExcitationGenerator(FingerTapNode):
             self.get_logger().info(f"coefficients from {path}: {self.active.frequency:g} Hz")
         self.coefficients_sub = self.create_subscription(
             Float64MultiArray, "excitation_coefficients", self.on_coefficients, LATCHED_QOS)
-        if self.get_parameter("use_sim_time").value:
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.simulator_listens = False  #: on sim time, the /clock source subscribes to muscle_excitation
+        if self.sim_time:
             # on sim time every /clock step is a wake-up (a frozen clock would never fire a timer again)
             self._jump = self.get_clock().create_jump_callback(
                 JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None, on_clock_change=True),
@@ -100,6 +102,10 @@ class ExcitationGenerator(FingerTapNode):
         now = self.get_clock().now().nanoseconds
         if self.active is None or now <= 0:  # no coefficients yet, or use_sim_time before the first /clock
             return
+        if self.sim_time and not self.simulator_listens:
+            self.simulator_listens = self._clock_source_listens()  # a graph query: only until it holds
+            if not self.simulator_listens:
+                return  # the samples stay due: sent once the simulator can receive them
         due = now // self.period_ns  # last k with t_k <= now
         if self.next_index is None or not 0 <= due - self.next_index + 1 <= MAX_CATCH_UP * self.rate:
             # first sample, a stall too long to catch up, or time went backwards: restart the grid here
@@ -121,6 +127,16 @@ class ExcitationGenerator(FingerTapNode):
                 self.get_logger().info(f"switched to {self.active.frequency:g} Hz at t = {boundary * 1e-9:.6f} s")
                 stamps = stamps[split:]
         self._publish(stamps)
+
+    def _clock_source_listens(self) -> bool:
+        """On sim time, whether a node publishing /clock (the simulator) subscribes to muscle_excitation.
+
+        Samples sent before its subscription is discovered would be lost, and a lockstep simulator
+        would wait for them forever; other subscribers (a recorder) do not count.
+        """
+        clocks = {(e.node_namespace, e.node_name) for e in self.get_publishers_info_by_topic("/clock")}
+        return any((e.node_namespace, e.node_name) in clocks
+                   for e in self.get_subscriptions_info_by_topic("muscle_excitation"))
 
     def _publish(self, stamps: np.ndarray) -> None:
         """Publish the samples at ``stamps`` (ns, node clock) of the active set."""
