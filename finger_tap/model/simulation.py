@@ -185,6 +185,16 @@ def _batch_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
     return result
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _batch_states(p, u, h, theta_d, amplitude, theta0, omega0):
+    """(B, n + 1, 6) states on the step grid for B excitation grids u (B, 2n + 1, 2), in parallel."""
+    out = np.empty((u.shape[0], (u.shape[1] - 1) // 2 + 1, 6))
+    for i in prange(u.shape[0]):
+        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], theta0, omega0)
+        _integrate(p, u[i], h, x0, theta_d, amplitude, out[i], 1)
+    return out
+
+
 @njit(cache=True, error_model="numpy")
 def _muscle_outputs(p, states):
     """Fibre velocity (m/s), tendon force (N) per muscle and net muscle torque (N m) at each state."""
@@ -264,6 +274,11 @@ class BatchSimulator:
         """(B, 2n+1, 2) excitations on the stage grid for (B, 2, 2K+1) linear coefficients."""
         linear = np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1])
         return np.ascontiguousarray(np.einsum("sk,bmk->bsm", self.basis, linear))
+
+    def states(self, linear: np.ndarray) -> np.ndarray:
+        """(B, n + 1, 6) states on the step grid for (B, 2, 2K+1) linear-form coefficients."""
+        return _batch_states(self._p, self.excitations(linear), self.grid.step, self.theta_d,
+                             self.params.task.amplitude, 0.0, self.omega0)
 
     def costs(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J1, J2, J) arrays for (B, 2, 2K+1) (or (B, 2(2K+1))) linear-form coefficients."""

@@ -18,10 +18,8 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from numba import njit, prange
 
 from finger_tap.model import BatchSimulator, Parameters
-from finger_tap.model.simulation import _initial_state, _integrate
 
 #: Finite-difference step on the coefficients (u is O(1); J is smooth at the fixed RK4 step).
 FD_STEP = 1e-6
@@ -29,18 +27,6 @@ FD_STEP = 1e-6
 
 class Cancelled(Exception):  # noqa: N818 (the name is the public contract)
     """The caller set the cancel event; the solve stopped between two objective batches."""
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def _batch_states(p, u, h, theta_d, amplitude, omega0):
-    """(B, n + 1, 6) states on the step grid for B excitation grids u (B, 2n + 1, 2), in parallel."""
-    b = u.shape[0]
-    n = (u.shape[1] - 1) // 2
-    out = np.empty((b, n + 1, 6))
-    for i in prange(b):
-        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], 0.0, omega0)
-        _integrate(p, u[i], h, x0, theta_d, amplitude, out[i], 1)
-    return out
 
 
 class Objective:
@@ -86,8 +72,7 @@ class Objective:
         """(B, 3 (n + 1)) residual vectors of a batch x (B, 30); J = sum of squares of each row."""
         x = self._count(x)
         sim = self.simulator
-        u = np.ascontiguousarray(np.einsum("sk,bmk->bsm", sim.basis, x.reshape(-1, 2, self.n_coefficients)))
-        states = _batch_states(sim._p, u, sim.grid.step, sim.theta_d, self.params.task.amplitude, sim.omega0)
+        states = sim.states(x.reshape(-1, 2, self.n_coefficients))
         return np.concatenate([
             states[:, :, 2] * self._effort_weight,
             states[:, :, 3] * self._effort_weight,
