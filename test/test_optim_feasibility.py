@@ -1,6 +1,7 @@
 """0 <= u <= 1: the constraint grid, the 10x finer check and the affine repair."""
 
 import numpy as np
+import pytest
 
 from finger_tap.model import Excitation
 from finger_tap.optim.feasibility import (
@@ -45,3 +46,35 @@ def test_repair_keeps_the_waveform_shape():
     u = period_grid(7, FINE_FACTOR) @ fixed[0]
     assert u.min() == np.float64(0.0) or abs(u.min()) < 1e-12
     assert abs(u.max() - 1.0) < 1e-12
+
+
+def test_projection_is_the_nearest_feasible_point_on_the_fine_grid():
+    """Against an independent QP solver (SLSQP on the same problem) and the affine repair, which is farther."""
+    from scipy.optimize import minimize
+
+    from finger_tap.optim.feasibility import project
+
+    rng = np.random.default_rng(3)
+    check = constraint_matrix(7, FINE_FACTOR)
+    linear = np.zeros((2, 15))
+    linear[:, 0] = 2 * 0.5
+    linear[:, 1:] = rng.normal(scale=0.12, size=(2, 14))  # excursions a little outside [0, 1]
+    x = linear.ravel()
+    assert bound_violation(x, period_grid(7, FINE_FACTOR)) > 1e-3
+    metric = np.diag(rng.uniform(0.5, 2.0, size=30))
+    p = project(x, metric, check, 0.0)
+    assert bound_violation(p, period_grid(7, FINE_FACTOR)) == 0.0
+    w = np.linalg.solve(metric, p - x)
+    ref = minimize(lambda v: v @ v, np.zeros(30), jac=lambda v: 2 * v, method="SLSQP",
+                   constraints=[{"type": "ineq", "fun": lambda v: check @ (x + metric @ v)},
+                                {"type": "ineq", "fun": lambda v: 1.0 - check @ (x + metric @ v)}],
+                   options={"ftol": 1e-14, "maxiter": 500})
+    assert ref.success
+    assert w @ w == pytest.approx(ref.x @ ref.x, rel=1e-6)
+    np.testing.assert_allclose(w, ref.x, atol=1e-5 * np.linalg.norm(ref.x))
+    repaired = repair(linear, 7).ravel()
+    w_repair = np.linalg.solve(metric, repaired - x)
+    assert w @ w < w_repair @ w_repair
+    inside = np.zeros(30)
+    inside[[0, 15]] = 1.0  # u = 0.5: already feasible, returned as it is
+    np.testing.assert_array_equal(project(inside, metric, check, 0.0), inside)

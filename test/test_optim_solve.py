@@ -63,3 +63,19 @@ def test_same_seed_same_optimum_and_continuation_is_used():
     np.testing.assert_array_equal(again.excitation.extensor, first.excitation.extensor)
     continued = optimize(params, settings=SolveSettings.quick(), initial=first.excitation)
     assert continued.J <= first.J * (1 + 1e-9)  # the continuation is a start: never worse
+
+
+def test_a_larger_budget_contains_the_default_run_and_never_ends_higher():
+    """scaled(k) repeats this run's CMA-ES generations, starts and schedule first, then searches more."""
+    params = defaults().replace(**{"task.frequency": 4.0})
+    small = SolveSettings(starts=2, global_evaluations=60, sqp_iterations=8, sqp_rounds=2)
+    base = optimize(params, settings=small)
+    big = optimize(params, settings=small.scaled(2))
+    assert big.starts == 2 * base.starts
+    # the base run's starts come first and continue its path: each ends no higher than it did there
+    for here, there in zip(big.start_costs, base.start_costs, strict=False):
+        assert here <= there * (1 + 1e-12)
+    assert big.J <= base.J * (1 + 1e-12)
+    assert big.simulations > base.simulations
+    with pytest.raises(ValueError):
+        small.scaled(2).scaled(2)

@@ -65,3 +65,56 @@ def constraint_matrix(order: int, factor: int = 1) -> np.ndarray:
     basis = period_grid(order, factor)
     zero = np.zeros_like(basis)
     return np.block([[basis, zero], [zero, basis]])
+
+
+def least_distance(G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    """The shortest w with G w >= h (least-distance programming, Lawson and Hanson ch. 23, via NNLS).
+
+    None if the constraints are inconsistent.
+    """
+    from scipy.optimize import nnls
+
+    m, n = G.shape
+    if m == 0 or np.all(h <= 0.0):
+        return np.zeros(n)
+    E = np.vstack([G.T, h[None, :]])
+    f = np.zeros(n + 1)
+    f[-1] = 1.0
+    v, _ = nnls(E, f, maxiter=max(100, 10 * m))
+    residual = E @ v - f
+    if abs(residual[-1]) < 1e-12:
+        return None
+    return -residual[:n] / residual[-1]
+
+
+def project(x: np.ndarray, metric: np.ndarray, check: np.ndarray, lower: float,
+            margin: float = 1e-11) -> np.ndarray | None:
+    """The point nearest x with lower <= u <= 1 on the grid of ``check`` (u = check @ x), in a metric.
+
+    Distance |M^-1 (x' - x)| for the columns of ``metric`` M, i.e. x' = x + M w with w
+    shortest (M = the Gauss-Newton scaling S makes this the feasible point that costs least
+    J to first order). Bounds are tightened by ``margin``; None if infeasible.
+    Exact, unlike :func:`repair` (which rescales the whole waveform).
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    u = check @ x
+    lo, hi = lower + margin, 1.0 - margin
+    if u.min() >= lo and u.max() <= hi:
+        return x
+    CM = check @ metric
+    rows_lo = np.flatnonzero(u < lo + 1e-3)
+    rows_hi = np.flatnonzero(u > hi - 1e-3)
+    for _ in range(8):
+        G = np.vstack([CM[rows_lo], -CM[rows_hi]])
+        h = np.concatenate([lo - u[rows_lo], u[rows_hi] - hi])
+        w = least_distance(G, h)
+        if w is None:
+            return None
+        new = x + metric @ w
+        v = check @ new
+        more_lo = np.setdiff1d(np.flatnonzero(v < lo - 1e-13), rows_lo)
+        more_hi = np.setdiff1d(np.flatnonzero(v > hi + 1e-13), rows_hi)
+        if more_lo.size == 0 and more_hi.size == 0:
+            return new
+        rows_lo, rows_hi = np.union1d(rows_lo, more_lo), np.union1d(rows_hi, more_hi)
+    return None

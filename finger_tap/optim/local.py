@@ -1,13 +1,13 @@
-"""Local stage: SLSQP (scipy) on the Gauss-Newton-scaled coefficients, in rounds.
+"""Local stage: SLSQP (scipy) on the Gauss-Newton-scaled coordinates, in rounds.
 
 Each round rescales at the current point (:mod:`finger_tap.optim.scaling`) and runs
 SLSQP in the scaled coordinates z, with forward-difference gradients along them (one
-batch of 31 simulations; forward differences in the raw coefficients were measured
-30 % wrong near the optimum, the curvature being about 1e5 along the stiffest
-direction, but in z it is about 1) and the bound on u as linear inequalities on
-the period grid.
-A fresh scaling each round restarts the quasi-Newton matrix from a good
-approximation instead of letting BFGS learn ten decades of curvature.
+batch of 31 simulations, step :data:`DIRECTION_STEP`) and the bound on u as linear
+inequalities on the period grid. A fresh scaling each round restarts the quasi-Newton
+matrix from a good approximation instead of letting BFGS learn ten decades of
+curvature. With a step of 1e-6 the gradients were 24-44 % wrong near the optimum and
+the stage stalled 6 % above it at 2 Hz (no progress at all in 24 further rounds);
+see docs/OPTIMIZATION.md.
 """
 
 from __future__ import annotations
@@ -15,9 +15,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize
 
+from finger_tap.optim.feasibility import project
 from finger_tap.optim.objective import Objective
-from finger_tap.optim.scaling import gauss_newton_scaling
+from finger_tap.optim.scaling import Scaling, gauss_newton_scaling
 
+#: Forward-difference step along the scaled directions. 1e-6 was 24-44 % wrong at the 2 Hz optimum
+#: (central differences at 1e-6 10 %, against central ones at 1e-7); at 1e-7 to 1e-9 forward and
+#: central differences agree to 3 % (J's own rounding and the a_min clamp's kinks; J ~ 5e-4 is
+#: computed to about 1e-18), and the local stage reached the same optimum in fewer simulations.
+DIRECTION_STEP = 1e-8
 #: Excursion of u outside [0, 1] on the fine grid that adds a sample to the constraints.
 VIOLATION = 1e-9
 
@@ -26,19 +32,25 @@ class LocalSearch:
     """One start of the local stage, advanced a round at a time (so starts can be raced).
 
     ``constraints`` is the (M, 30) matrix G with u = G x on the period grid, ``check``
-    the same on the fine grid: fine samples the iterate violates join the constraints
-    (an exchange method) and earn one more round (two at most), so the optimum needs
-    almost no repair afterwards.
+    the same on the fine grid. SLSQP keeps u within the bounds on the period grid only;
+    its result is projected onto the bounds on the fine grid (the nearest point in the
+    round's scaling, :func:`~finger_tap.optim.feasibility.project`: between grid samples
+    u dips by up to 2e-4, and the affine repair used before cost 0.4 % of J at 6 Hz), so
+    every iterate is feasible. Fine samples the raw SLSQP result violated also join the
+    constraints (an exchange method), so later rounds need smaller projections.
 
-    Two phases: first with a_min <= u <= 1, so no muscle can sink into the dead zone
-    below a_min where J is flat (see :mod:`finger_tap.optim.feasibility`); then, from
+    Schedule: two phases, first with a_min <= u <= 1, so no muscle can sink into the dead
+    zone below a_min where J is flat (see :mod:`finger_tap.optim.feasibility`); then, from
     that optimum, with 0 <= u <= 1, where the series may ring below a_min for free
     (measured 2-4 % lower J at 2, 3 and 6 Hz). Each phase ends when a round gains less
-    than ``tolerance`` (relative) on a feasible iterate, or after ``rounds`` rounds.
+    than ``tolerance`` (relative), or after ``rounds`` rounds. Then up to ``polish``
+    further rounds of the last phase with no tolerance (stopping only when a round finds
+    nothing better, after which every further round would repeat it): more budget
+    continues the same path, so it can only end lower (:meth:`SolveSettings.scaled`).
     """
 
     def __init__(self, objective: Objective, x0: np.ndarray, constraints: np.ndarray, check: np.ndarray, *,
-                 iterations: int, rounds: int, tolerance: float):
+                 iterations: int, rounds: int, tolerance: float, polish: int = 0):
         self.objective = objective
         self.x = np.asarray(x0, dtype=float).copy()
         self.J = objective.cost(self.x)
@@ -48,47 +60,56 @@ class LocalSearch:
         self.iterations = iterations
         self.rounds = rounds
         self.tolerance = tolerance
+        self.polish = polish
         self.lower = objective.lower  #: current lower bound on u: a_min, then 0
         self.done = False
+        self.polishing = False  #: the schedule is over, polish rounds run
         self.rounds_run = 0
         self.sqp_iterations = 0
         self._phase_start = 0
-        self._extra = 0
-        self._violated = self._violations(self.lower).any()
+        self._feasible = not self._violations(self.lower).any()
         #: Best iterate within 0 <= u <= 1 so far (the start is one): the result, never worse than the start.
         self.best_x, self.best_J = self.x, self.J
+        #: best_J when the schedule ended (frozen then): what racing compares, so polishing cannot change it.
+        self.schedule_J = self.J
 
-    def _violations(self, lower: float) -> np.ndarray:
-        u = self.check @ self.x
+    def _violations(self, lower: float, x: np.ndarray | None = None) -> np.ndarray:
+        u = self.check @ (self.x if x is None else x)
         return (u < lower - VIOLATION) | (u > 1.0 + VIOLATION)
 
     def round(self) -> str:
         """Run one SLSQP round; returns a one-line summary."""
         constraints = np.vstack([self.grid, self.check[self._exchanged]])
-        candidate, nit = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations)
+        raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations)
         self.rounds_run += 1
         self.sqp_iterations += nit
+        self._exchanged |= self._violations(self.lower, raw)
+        candidate = project(raw, scaling.matrix, self.check, self.lower)
+        if candidate is None:  # cannot happen for a feasible start (the start itself is feasible)
+            candidate = self.x
         J_new = self.objective.cost(candidate)
         gain = (self.J - J_new) / self.J if self.J > 0 else 0.0
-        if gain > 0 or self._violated:  # an infeasible iterate: feasibility comes first
-            self.x, self.J = candidate, J_new
+        if gain > 0 or not self._feasible:  # an infeasible start: feasibility comes first
+            self.x, self.J, self._feasible = candidate, J_new, True
         if self.J < self.best_J and not self._violations(0.0).any():
             self.best_x, self.best_J = self.x, self.J
-        violated = self._violations(self.lower)
-        self._violated = bool(violated.any())
-        self._exchanged |= violated
-        last = self.rounds_run - self._phase_start >= self.rounds + self._extra
-        summary = (f"SQP round {self.rounds_run} (u >= {self.lower:g}): J = {self.J:.6g} after {nit} iterations, "
+        stage = "polish" if self.polishing else f"u >= {self.lower:g}"
+        summary = (f"SQP round {self.rounds_run} ({stage}): J = {J_new:.6g} after {nit} iterations, "
                    f"best {self.best_J:.6g}")
-        if self._violated and last and self._extra < 2:
-            self._extra += 1
-        elif last or (gain < self.tolerance and not self._violated):
+        if self.polishing:
+            self.polish -= 1
+            self.done = gain <= 0 or self.polish <= 0
+            return summary
+        if self.rounds_run - self._phase_start >= self.rounds or gain < self.tolerance:
             if self.lower > 0.0:
-                self.lower, self._phase_start, self._extra = 0.0, self.rounds_run, 0
+                self.lower, self._phase_start = 0.0, self.rounds_run
                 self.x, self.J = self.best_x, self.best_J
-                self._violated = False
             else:
-                self.done = True
+                self.polishing = self.polish > 0
+                self.done = not self.polishing
+                self.x, self.J = self.best_x, self.best_J
+        if not self.polishing:
+            self.schedule_J = self.best_J
         return summary
 
     def stop(self) -> None:
@@ -96,8 +117,12 @@ class LocalSearch:
         self.done = True
 
 
-def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, lower: float, iterations: int):
-    """One SLSQP run in the Gauss-Newton scaling at x with lower <= u <= 1; returns (x after, iterations)."""
+def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, lower: float,
+                 iterations: int) -> tuple[np.ndarray, int, Scaling]:
+    """One SLSQP run in the Gauss-Newton scaling at x with lower <= u <= 1 on the rows of ``constraints``.
+
+    Returns (x after, iterations, the scaling).
+    """
     scaling = gauss_newton_scaling(objective, x)
     GS = constraints @ scaling.matrix
     u0 = constraints @ x
@@ -107,7 +132,8 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
     ]
     res = minimize(
         lambda z: objective.cost(scaling.to_x(z)), np.zeros(x.size),
-        jac=lambda z: objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix)[1],
+        jac=lambda z: objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix,
+                                                              step=DIRECTION_STEP)[1],
         constraints=bounds, method="SLSQP", options={"maxiter": iterations, "ftol": 1e-12},
     )
-    return scaling.to_x(res.x), int(res.nit)
+    return scaling.to_x(res.x), int(res.nit), scaling

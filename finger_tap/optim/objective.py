@@ -86,16 +86,24 @@ class Objective:
         r = self.residuals(np.vstack([x, x + eye, x - eye]))
         return r[0], (r[1 : self.size + 1] - r[self.size + 1 :]).T / (2.0 * FD_STEP)
 
-    def cost_and_directional_gradient(self, x: np.ndarray, directions: np.ndarray) -> tuple[float, np.ndarray]:
-        """J(x) and the forward differences (J(x + h d_i) - J(x)) / h along the columns d_i of ``directions``.
+    def cost_and_directional_gradient(self, x: np.ndarray, directions: np.ndarray, central: bool = False,
+                                      step: float = FD_STEP) -> tuple[float, np.ndarray]:
+        """J(x) and the differences of J along the columns d_i of ``directions``: dJ/dz for x = x0 + S z.
 
-        In well-scaled directions (J's curvature about 1, see :mod:`finger_tap.optim.scaling`)
-        the truncation error h/2 is negligible, so this is dJ/dz for x = x0 + S z at 2K + 2
-        simulations instead of central differences' 4K + 3.
+        Forward, (J(x + h d_i) - J(x)) / h, 2K + 2 simulations; or central,
+        (J(x + h d_i) - J(x - h d_i)) / 2h, 4K + 3; h = ``step``. The Gauss-Newton scaling
+        makes J's curvature about 1 only along its stiff directions; along its flattest ones
+        the true curvature is far larger (the a_min clamp, large residuals), so the local
+        stage uses a much smaller step than FD_STEP (:data:`finger_tap.optim.local.DIRECTION_STEP`).
         """
         x = np.asarray(x, dtype=float).ravel()
-        j = self.costs(np.vstack([x, x + FD_STEP * np.asarray(directions).T]))
-        return float(j[0]), (j[1:] - j[0]) / FD_STEP
+        steps = step * np.asarray(directions).T
+        if central:
+            j = self.costs(np.vstack([x, x + steps, x - steps]))
+            n = steps.shape[0]
+            return float(j[0]), (j[1 : n + 1] - j[n + 1 :]) / (2.0 * step)
+        j = self.costs(np.vstack([x, x + steps]))
+        return float(j[0]), (j[1:] - j[0]) / step
 
     def cost_and_gradient(self, x: np.ndarray, central: bool = False) -> tuple[float, np.ndarray]:
         """J(x) and dJ/dx by forward (or central) differences of J, in one batch."""

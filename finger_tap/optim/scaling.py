@@ -15,8 +15,12 @@ import numpy as np
 
 from finger_tap.optim.objective import Objective
 
-#: Smallest eigenvalue kept, relative to the largest (caps the condition number of S).
-EIGENVALUE_FLOOR = 1e-8
+#: Smallest eigenvalue kept, relative to the largest (caps the condition number of S). Along the
+#: flattest Gauss-Newton directions the true curvature is far above the Gauss-Newton one (the
+#: a_min clamp, large residuals); 1e-8 left them so loosely scaled that SLSQP crept (2 Hz: 4.70e-4
+#: after a round from the default optimum, 4.58e-4 with 1e-4, 4.68e-4 with 1e-5, central
+#: differences both; all reach 4.49e-4 after 8 rounds; docs/OPTIMIZATION.md).
+EIGENVALUE_FLOOR = 1e-5
 
 
 @dataclass(frozen=True, eq=False)

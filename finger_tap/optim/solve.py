@@ -41,12 +41,14 @@ class SolveSettings:
     """Budget and reproducibility of one solve; the defaults meet docs/OPTIMIZATION.md's speed targets."""
 
     seed: int = 0  #: seeds CMA-ES; same seed and inputs give the same result
-    starts: int = 2  #: local solves, from the best distinct points of the global stage
-    global_evaluations: int = 420  #: CMA-ES budget, simulations
-    sqp_iterations: int = 30  #: SLSQP iterations per round
-    sqp_rounds: int = 6  #: rescaled SLSQP rounds per start at most
-    tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the start
-    race_margin: float = 0.5  #: a start whose J exceeds the leader's by this fraction after a round is dropped
+    starts: int = 3  #: local solves, each from its own CMA-ES run
+    global_evaluations: int = 420  #: CMA-ES budget, simulations, shared equally by the starts' runs
+    sqp_iterations: int = 20  #: SLSQP iterations per round
+    sqp_rounds: int = 6  #: rescaled SLSQP rounds per start and phase at most
+    tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the phase
+    race_margin: float = 0.5  #: after round k, a start whose J exceeds the leader's by race_margin / k is dropped
+    polish_rounds: int = 0  #: rounds per start after its schedule, no tolerance (see LocalSearch)
+    base_starts: int = 0  #: the first base_starts starts are a smaller run's, raced only among themselves
 
     @classmethod
     def quick(cls) -> SolveSettings:
@@ -54,9 +56,20 @@ class SolveSettings:
         return cls(starts=1, global_evaluations=140, sqp_iterations=25, sqp_rounds=3)
 
     def scaled(self, factor: int) -> SolveSettings:
-        """The same settings with ``factor`` times the search budget (global stage, rounds and starts)."""
-        return replace(self, global_evaluations=self.global_evaluations * factor,
-                       sqp_rounds=self.sqp_rounds * factor, starts=self.starts * factor, tolerance=0.0)
+        """``factor`` times the search budget, containing this run: it can only end lower.
+
+        ``factor`` times the CMA-ES evaluations and the starts (so ``factor`` times as many
+        CMA-ES runs of the same length: the first ``starts`` are this run's, same seeds) and
+        the rounds per start (this run's schedule of at most 2 ``sqp_rounds``, then
+        ``factor - 1`` times as many polish rounds without tolerance). This run's starts race
+        among themselves as here, so none is dropped that this run keeps, and each continues
+        from where it ended here.
+        """
+        if self.base_starts:
+            raise ValueError("scaled() of a scaled run")
+        return replace(self, global_evaluations=self.global_evaluations * factor, starts=self.starts * factor,
+                       polish_rounds=self.polish_rounds * factor + (factor - 1) * 2 * self.sqp_rounds,
+                       base_starts=self.starts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +112,17 @@ def optimize(params: Parameters, *, settings: SolveSettings | None = None, initi
         return _optimize(params, settings or SolveSettings(), initial, progress, cancel)
 
 
+def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.ndarray]:
+    """``chosen`` plus the best points of ``ranked`` ((J, x, ...) items) distinct from all chosen, up to n in all."""
+    chosen = list(chosen)
+    for _, x, *_ in sorted(ranked, key=lambda item: item[0]):
+        if len(chosen) >= n:
+            break
+        if all(np.linalg.norm(x - s) > DISTINCT for s in chosen):
+            chosen.append(x)
+    return chosen
+
+
 def _optimize(params: Parameters, settings: SolveSettings, initial: Excitation | None,
               progress: Callable[[str], None] | None, cancel: threading.Event | None) -> Solution:
     start_time = time.perf_counter()
@@ -122,24 +146,37 @@ def _optimize(params: Parameters, settings: SolveSettings, initial: Excitation |
     costs = objective.costs(np.array(pool))
     origin = pool[int(np.argmin(costs))]
     say(f"initial guess J = {costs.min():.6g}")
-    found = cma_search(objective, origin, evaluations=settings.global_evaluations, seed=settings.seed, report=say)
-    say(f"global stage J = {found[0][0]:.6g}")
-    ranked = sorted(found + list(zip(costs.tolist(), pool, strict=True)), key=lambda item: item[0])
+    pool_ranked = list(zip(costs.tolist(), pool, strict=True))
+    # One CMA-ES run per start, each with its own seed and an equal share of the budget: the
+    # starts come from independent searches (which basin a run ends near depends on its seed;
+    # the generation bests of one run were measured to lead to one basin, docs/OPTIMIZATION.md).
+    share = max(1, settings.global_evaluations // settings.starts)
     starts: list[np.ndarray] = []
-    for _, x in ranked:
-        if all(np.linalg.norm(x - s) > DISTINCT for s in starts):
-            starts.append(x)
-        if len(starts) == settings.starts:
-            break
+    best_global = np.inf
+    for k in range(settings.starts):
+        found = cma_search(objective, origin, evaluations=share, seed=settings.seed + 1000 * k, report=say)
+        best_global = min(best_global, found[0][0])
+        starts = _distinct(found + (pool_ranked if k == 0 else []), len(starts) + 1, starts)
+    say(f"global stage J = {best_global:.6g} ({settings.starts} CMA-ES runs)")
+    n_base = settings.base_starts or len(starts)
     searches = [LocalSearch(objective, x, constraints, check, iterations=settings.sqp_iterations,
-                            rounds=settings.sqp_rounds, tolerance=settings.tolerance) for x in starts]
+                            rounds=settings.sqp_rounds, tolerance=settings.tolerance,
+                            polish=settings.polish_rounds) for x in starts]
     while not all(s.done for s in searches):
         for k, search in enumerate(searches):
             if not search.done:
                 say(f"start {k + 1}/{len(searches)}: {search.round()}")
+        # Racing on the schedule's J (polish rounds cannot change it), with a margin that narrows
+        # as rounds go by: the base run's starts only against each other, as in the base run;
+        # further starts against every start.
+        base_leader = min(s.schedule_J for s in searches[:n_base])
         leader = min(s.best_J for s in searches)
         for k, search in enumerate(searches):
-            if not search.done and search.best_J > (1.0 + settings.race_margin) * leader:
+            if search.done or search.polishing:
+                continue
+            margin = settings.race_margin / search.rounds_run
+            if (search.schedule_J > (1.0 + margin) * base_leader if k < n_base
+                    else search.best_J > (1.0 + margin) * leader):
                 search.stop()
                 say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
     best = min(searches, key=lambda s: s.best_J)
