@@ -1,5 +1,9 @@
 """ROS loop speed: joint_states rate, jitter and CPU at 1 kHz real time; lockstep speed-up of the three nodes.
 
+Lockstep runs twice, with commands at 1 kHz: joint_states, muscle_states and desired_joint_states
+at 1 kHz (the defaults), and at 100 Hz (the fast configuration, ``--publish-rate 100``); each
+prints the CPU per simulated second, which does not depend on what else the machine runs.
+
 ``python -m benchmarks bench_ros`` (or ``make bench``). Environment: ``FINGER_TAP_BENCH_SECONDS``
 (wall seconds of the real-time run, default 60) and ``FINGER_TAP_BENCH_LOCKSTEP`` (simulated
 seconds of the lockstep run, default 60). Uses its own ROS_DOMAIN_ID, localhost discovery.
@@ -109,6 +113,10 @@ def lockstep(simulated: float, tmp: str, publish_rate: float) -> None:
     print(f"lockstep, 1 kHz commands, joint_states at {publish_rate:g} Hz: {(s1 - s0) * 1e-9:.1f} s simulated "
           f"in {w1 - w0:.2f} s wall = {(s1 - s0) * 1e-9 / (w1 - w0):.1f}x real time")
     print("  CPU, % of one core: " + ", ".join(f"{n} {100 * c:.1f}" for n, c in cpu.items()))
+    # CPU per simulated second is what the nodes cost, whatever else the machine runs
+    speed = (s1 - s0) * 1e-9 / (w1 - w0)
+    print("  CPU per simulated s, ms: " + ", ".join(f"{n} {1e3 * c / speed:.1f}" for n, c in cpu.items())
+          + f"; total {1e3 * sum(cpu.values()) / speed:.1f}")
 
 
 def main() -> None:

@@ -45,14 +45,21 @@ def difference_rms(output: str) -> float:
     return float(match.group(1))
 
 
-@pytest.mark.parametrize("rtf", ["1", "0"], ids=["real-time", "lockstep"])
-def test_live_motion_matches_the_offline_simulation(tmp_path, processes, rtf):
-    proc = bringup(tmp_path, "--duration", "2", "--real-time-factor", rtf)
+@pytest.mark.parametrize("rtf, publish_rate", [("1", "1000"), ("0", "100")], ids=["real-time", "lockstep-100Hz"])
+def test_live_motion_matches_the_offline_simulation(tmp_path, processes, rtf, publish_rate):
+    """Lockstep with joint_states (and desired_joint_states) at 100 Hz: the bench's fast configuration."""
+    proc = bringup(tmp_path, "--duration", "2", "--real-time-factor", rtf, "--publish-rate", publish_rate)
     processes.append(proc)
     output, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, output
     assert "stopped (end of --duration)" in output and ALL_ZERO in output, output
     assert difference_rms(output) < 0.5
+
+
+def test_publish_rate_must_divide_the_command_rate(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "finger_tap.cli", "bringup", "--publish-rate", "300"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "--publish-rate must divide --rate (1000 Hz)" in out.stderr, out.stderr
 
 
 def test_optimizer_solving_at_start_drives_the_motion(tmp_path, processes):

@@ -6,10 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
 from finger_tap.model import load_coefficients
 from finger_tap.ros.messages import (
+    ExcitationStream,
     MessageError,
     Rejections,
     StampOrder,
@@ -105,3 +107,32 @@ def test_rejections_count_per_topic_and_throttle():
     assert rejections.counts == {"muscle_excitation": 3, "joint_states": 1}
     assert rejections.summary() == "rejected 4 messages (joint_states: 1, muscle_excitation: 3)"
     assert all(kwargs == {"throttle_duration_sec": 2.0} for _, kwargs in logger.lines)
+
+
+def test_excitation_stream_bytes_are_the_messages_rclpy_serializes():
+    stream = ExcitationStream()
+    u = np.random.default_rng(0).uniform(0.0, 1.0, (50, 2))
+    raw = stream.encode(u)
+    assert all(r == serialize_message(_excitation(a, b)) for r, (a, b) in zip(raw, u, strict=True))
+    decoded, errors = stream.decode(raw)
+    assert errors == [] and np.array_equal(decoded, u)
+
+
+def _excitation(u_f: float, u_e: float, layout: bool = True) -> Float64MultiArray:
+    msg = excitation_message() if layout else Float64MultiArray()
+    msg.data = [float(u_f), float(u_e)]
+    return msg
+
+
+def test_excitation_stream_keeps_order_accepts_hand_typed_and_rejects_with_reasons():
+    stream = ExcitationStream()
+    raw = [serialize_message(_excitation(0.1, 0.2)),
+           serialize_message(_excitation(0.3, 0.4, layout=False)),  # `ros2 topic pub` with an empty layout
+           serialize_message(_excitation(1.5, 0.2)),
+           serialize_message(_excitation(math.nan, 0.2)),
+           b"\x00\x01\x00\x00garbage",
+           serialize_message(_excitation(0.5, 0.6))]
+    decoded, errors = stream.decode(raw)
+    np.testing.assert_array_equal(decoded, [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
+    assert [type(e) for e in errors] == [MessageError] * 3
+    assert "outside [0, 1]" in str(errors[0]) and "non-finite" in str(errors[1]) and "undecodable" in str(errors[2])

@@ -127,6 +127,10 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
     after = _frequency(t[switch + 500:], theta[switch + 500:])  # from the next period boundary on
     assert abs(before - 6.0) < 0.2 and abs(after - 5.0) < 0.2, (before, after)
     assert load_coefficients(tmp_path / "coefficients.yaml").frequency == 5.0
+    # the live cost, from the streams the optimizer takes on its own timer (open loop drifts: J2 is not small)
+    assert observer.spin_until(lambda: observer.cost is not None, 30), "no tracking_cost"
+    j1, j2, j = observer.cost
+    assert 0.0 < j2 and 2e-4 <= j1 < 2.0 and j == pytest.approx(0.1 * j1 + 0.9 * j2), observer.cost
     assert all(status == 0 for status in group.stop(signal.SIGINT).values())
 
 

@@ -74,7 +74,7 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
     return [
         NodeProcess("simulator", {**task, "publish_clock": True, "real_time_factor": real_time_factor,
                                   "command_rate": rate, "publish_rate": publish_rate}, params_file),
-        NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": rate,
+        NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
                                              "coefficients_file": coefficients or ""}, params_file),
         NodeProcess("optimizer", {**task, "use_sim_time": True, "frequency": frequency,
                                   "solve_on_start": coefficients is None, "quick": quick,
@@ -110,6 +110,9 @@ def run(args: argparse.Namespace) -> int:
     duration = positive("--duration", args.duration)
     positive("--rate", args.rate)
     positive("--publish-rate", args.publish_rate)
+    if abs(args.rate / args.publish_rate - round(args.rate / args.publish_rate)) > 1e-9 or args.publish_rate > args.rate:
+        raise InputError(f"--publish-rate must divide --rate ({args.rate:g} Hz) a whole number of times, "
+                         f"got {args.publish_rate:g} Hz")
     if not (math.isfinite(args.real_time_factor) and args.real_time_factor >= 0):
         raise InputError(f"--real-time-factor must be >= 0, got {args.real_time_factor!r}")
     excitation = None

@@ -196,6 +196,31 @@ def _batch_states(p, u, h, theta_d, amplitude, theta0, omega0):
 
 
 @njit(cache=True, error_model="numpy")
+def _integrate_held(p, x0, commands, substeps, h):
+    """States (n, 6) at the end of each command interval; command i (u_f, u_e) held over interval i."""
+    out = np.empty((commands.shape[0], 6))
+    x0_, x1, x2, x3, x4, x5 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]
+    for i in range(commands.shape[0]):
+        uf, ue = commands[i, 0], commands[i, 1]
+        for _ in range(substeps):
+            x0_, x1, x2, x3, x4, x5 = rk4_step(x0_, x1, x2, x3, x4, x5, uf, ue, uf, ue, uf, ue, h, p)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x0_, x1, x2, x3, x4, x5
+    return out
+
+
+def integrate_held(packed: np.ndarray, x0: np.ndarray, commands: np.ndarray, substeps: int,
+                   h: float) -> np.ndarray:
+    """Zero-order hold: the states (n, 6) after each of n command intervals of ``substeps`` RK4 steps of h (s).
+
+    ``commands`` (n, 2) are (u_flexor, u_extensor), each held over its interval, from state
+    ``x0`` (6,); ``packed`` is :meth:`Parameters.packed` (packed once by the caller: a
+    stream integrator calls this for every batch of commands it receives).
+    """
+    commands = np.ascontiguousarray(commands, dtype=float).reshape(-1, 2)
+    return _integrate_held(packed, np.asarray(x0, dtype=float), commands, int(substeps), float(h))
+
+
+@njit(cache=True, error_model="numpy")
 def _muscle_outputs(p, states):
     """Fibre velocity (m/s), tendon force (N) per muscle and net muscle torque (N m) at each state."""
     n = states.shape[0]

@@ -8,6 +8,7 @@ and exit status 2 instead of a traceback.
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import signal
 import sys
@@ -17,6 +18,7 @@ from typing import Any, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -28,9 +30,13 @@ from finger_tap.ros.messages import Rejections
 
 #: 1 kHz streams (muscle_excitation, joint_states, ...): reliable, deep enough for a lockstep window.
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Streams a node takes on its own timer (:class:`PolledCallbackGroup`): 10 s at 1 kHz between two reads.
+POLLED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
 #: excitation_coefficients: the last set is kept for late subscribers.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Seconds a node may take to tear down after a signal (ProcessGroup.stop waits 15 s before SIGKILL).
+SHUTDOWN_TIMEOUT = 10.0
 #: Sections of the model parameters (the first part of their dotted names).
 MODEL_SECTIONS = frozenset(name.split(".", 1)[0] for name in SCHEMA)
 
@@ -83,9 +89,35 @@ def drain(subscription: Subscription, first: M, handle: Callable[[M], None]) -> 
     which is what makes 1 kHz streams affordable in Python.
     """
     handle(first)
+    take_waiting(subscription, handle)
+
+
+def take_waiting(subscription: Subscription, handle: Callable[[M], None]) -> int:
+    """Handle every message waiting on ``subscription`` (serialized if it is ``raw``), in order; how many."""
+    count = 0
     with subscription.handle:
-        while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+        while (taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)) is not None:
             handle(taken[0])
+            count += 1
+    return count
+
+
+class PolledCallbackGroup(CallbackGroup):
+    """Subscriptions the executor never waits on: their node takes their messages itself (:func:`take_waiting`).
+
+    For streams read at a low rate (a monitor at 10 Hz of 1 kHz samples): the executor
+    does not wake for each message, which in rclpy costs more than the message itself.
+    Their QoS depth must hold everything that arrives between two reads.
+    """
+
+    def can_execute(self, entity: object) -> bool:
+        return False
+
+    def beginning_execution(self, entity: object) -> bool:
+        return False
+
+    def ending_execution(self, entity: object) -> None:
+        pass
 
 
 def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None) -> int:
@@ -117,10 +149,13 @@ def main_for(factory: Callable[[], FingerTapNode], args: list[str] | None = None
         # a signal arrived while the executor was taking a message (pybind11 then reports the
         # interrupt as a conversion error) or shut the context down: a normal stop
     finally:
+        # a teardown that hangs (seen rarely under heavy load) prints every thread's stack to the log and ends
+        faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT, exit=True)
         if node is not None:
             node.close()
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     return 0

@@ -1,8 +1,10 @@
 """``excitation_generator``: evaluates the Fourier excitations at the node clock and publishes them.
 
-Publishes ``muscle_excitation`` (u_flexor, u_extensor) and ``desired_joint_states``
-(theta_d, its rate) on the sample grid t_k = k / ``rate`` of the node clock (sim time
-with ``use_sim_time``). Each wake-up (a timer at ``rate`` on wall time; every ``/clock``
+Publishes ``muscle_excitation`` (u_flexor, u_extensor) on the sample grid t_k = k / ``rate``
+of the node clock (sim time with ``use_sim_time``) and ``desired_joint_states`` (theta_d, its
+rate) on every sample of it whose t_k is a multiple of 1 / ``desired_rate`` (default: every
+sample; the bring-up sets it to the simulator's ``publish_rate``, so the reference comes at
+the rate the motion does). Each wake-up (a timer at ``rate`` on wall time; every ``/clock``
 step on sim time) publishes every sample due since the last one, so a late wake-up, or a
 lockstep ``/clock`` jump of a whole window, gives a batch and never a gap. Sample k holds
 for [t_k, t_k + 1/rate), so its value is the series at the middle of that interval: the
@@ -27,11 +29,12 @@ from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
 from finger_tap.model.excitation import Excitation, load_coefficients
+from finger_tap.model.parameters import ParameterError
 from finger_tap.nodes.common import LATCHED_QOS, STREAM_QOS, FingerTapNode, main_for
 from finger_tap.ros.messages import (
+    ExcitationStream,
     MessageError,
     decode_coefficients,
-    excitation_message,
     joint_state_message,
     set_stamp,
 )
@@ -49,6 +52,12 @@ class ExcitationGenerator(FingerTapNode):
     def __init__(self, **kwargs: object):
         super().__init__("excitation_generator", **kwargs)
         self.rate = self.declare_rate("rate", 1000.0, "samples per second of muscle_excitation, Hz")
+        desired_rate = self.declare_rate("desired_rate", self.rate, "samples per second of desired_joint_states, "
+                                         "Hz; rate / desired_rate must be a whole number")
+        self.desired_every = round(self.rate / desired_rate)  #: muscle_excitation samples per desired sample
+        if self.desired_every < 1 or abs(self.desired_every * desired_rate - self.rate) > 1e-9 * self.rate:
+            raise ParameterError(f"node 'excitation_generator': 'desired_rate' must divide 'rate' "
+                                 f"({self.rate:g} Hz) a whole number of times, got {desired_rate:g} Hz")
         path = self.declare("coefficients_file", "", "coefficient YAML (paper form) to start with; '' waits "
                             "for excitation_coefficients")
         self.active: Excitation | None = None
@@ -62,7 +71,7 @@ class ExcitationGenerator(FingerTapNode):
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.excitation_pub = self.create_publisher(Float64MultiArray, "muscle_excitation", STREAM_QOS)
         self.desired_pub = self.create_publisher(type(joint_state_message()), "desired_joint_states", STREAM_QOS)
-        self._u_msg = excitation_message()
+        self._excitations = ExcitationStream()
         self._desired_msg = joint_state_message()
         if path:
             self.active = load_coefficients(path, self.params.task.fourier_order)
@@ -149,14 +158,12 @@ class ExcitationGenerator(FingerTapNode):
         w = 2.0 * math.pi * exc.frequency
         theta_d = amplitude * np.sin(w * phase)
         omega_d = amplitude * w * np.cos(w * phase)
-        u_msg, d_msg = self._u_msg, self._desired_msg
-        for k in range(stamps.size):
-            u_msg.data[0] = u[k, 0]
-            u_msg.data[1] = u[k, 1]
-            self.excitation_pub.publish(u_msg)
+        d_msg = self._desired_msg
+        for data in self._excitations.encode(u):
+            self.excitation_pub.publish(data)
+        for k in np.flatnonzero(stamps // self.period_ns % self.desired_every == 0).tolist():
             set_stamp(d_msg, stamps[k])
-            d_msg.position[0] = theta_d[k]
-            d_msg.velocity[0] = omega_d[k]
+            d_msg.position[0], d_msg.velocity[0] = theta_d[k], omega_d[k]
             self.desired_pub.publish(d_msg)
 
 

@@ -8,18 +8,20 @@ The result is written to ``output_file`` and published on the latched ``excitati
 
 From ``joint_states``, ``desired_joint_states`` and ``muscle_states`` (same order as
 ``joint_states``) it publishes ``tracking_cost`` (J1, J2, J) over the last ``cost_cycles``
-cycles at ``cost_rate`` Hz: theta is interpolated at the desired samples' stamps.
+cycles (:class:`~finger_tap.ros.live_cost.LiveCost`) at ``cost_rate`` Hz of wall time. It takes
+those streams itself on that timer (:class:`~finger_tap.nodes.common.PolledCallbackGroup`): the
+executor does not wake for each of their samples, so a 1 kHz loop (or a lockstep run many
+times faster) costs this node little.
 """
 
 from __future__ import annotations
 
 import sys
 import threading
-from collections import deque
 from pathlib import Path
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -27,9 +29,16 @@ from std_msgs.msg import Float64MultiArray
 from finger_tap.errors import InputError
 from finger_tap.model.excitation import save_coefficients
 from finger_tap.model.parameters import ParameterError, Parameters
-from finger_tap.model.simulation import total_cost
-from finger_tap.nodes.common import LATCHED_QOS, STREAM_QOS, FingerTapNode, drain, main_for
+from finger_tap.nodes.common import (
+    LATCHED_QOS,
+    POLLED_QOS,
+    FingerTapNode,
+    PolledCallbackGroup,
+    main_for,
+    take_waiting,
+)
 from finger_tap.optim import Cancelled, SolveSettings, optimize
+from finger_tap.ros.live_cost import LiveCost
 from finger_tap.ros.messages import (
     MessageError,
     StampOrder,
@@ -41,8 +50,6 @@ from finger_tap.ros.messages import (
 
 #: Task parameters of this node -> the model's dotted names they override.
 TASK_PARAMETERS = {"frequency": "task.frequency", "amplitude": "task.amplitude", "effort_weight": "task.effort_weight"}
-#: Samples kept per stream for the live cost (60 s at 1 kHz).
-HISTORY = 60_000
 
 
 class Optimizer(FingerTapNode):
@@ -70,14 +77,17 @@ class Optimizer(FingerTapNode):
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._changed)
 
-        self.joint: deque[tuple[int, float]] = deque(maxlen=HISTORY)
-        self.desired: deque[tuple[int, float]] = deque(maxlen=HISTORY)
-        self.effort: deque[float] = deque(maxlen=HISTORY)
+        self.live = LiveCost()
         self._order = {"joint_states": StampOrder(), "desired_joint_states": StampOrder()}
-        self.joint_sub = self.create_subscription(JointState, "joint_states", self.on_joint, STREAM_QOS)
-        self.desired_sub = self.create_subscription(JointState, "desired_joint_states", self.on_desired, STREAM_QOS)
-        self.muscle_sub = self.create_subscription(Float64MultiArray, "muscle_states", self.on_muscle, STREAM_QOS)
-        self.create_timer(1.0 / cost_rate, self.publish_cost)
+        polled = PolledCallbackGroup()
+        self.joint_sub = self.create_subscription(JointState, "joint_states", self._add_joint, POLLED_QOS,
+                                                  callback_group=polled)
+        self.desired_sub = self.create_subscription(JointState, "desired_joint_states", self._add_desired,
+                                                    POLLED_QOS, callback_group=polled)
+        self.muscle_sub = self.create_subscription(Float64MultiArray, "muscle_states", self._add_muscle, POLLED_QOS,
+                                                   callback_group=polled)
+        # wall time: in lockstep, simulated time runs many times faster than anyone reads the cost
+        self.create_timer(1.0 / cost_rate, self.publish_cost, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if solve_on_start:
             self.request_solve()
 
@@ -145,22 +155,13 @@ class Optimizer(FingerTapNode):
             return None
         return stamp, position
 
-    def on_joint(self, msg: JointState) -> None:
-        drain(self.joint_sub, msg, self._add_joint)
-
     def _add_joint(self, msg: JointState) -> None:
         if (sample := self._joint_state("joint_states", msg)) is not None:
-            self.joint.append(sample)
-
-    def on_desired(self, msg: JointState) -> None:
-        drain(self.desired_sub, msg, self._add_desired)
+            self.live.joint.append(*sample)
 
     def _add_desired(self, msg: JointState) -> None:
         if (sample := self._joint_state("desired_joint_states", msg)) is not None:
-            self.desired.append(sample)
-
-    def on_muscle(self, msg: Float64MultiArray) -> None:
-        drain(self.muscle_sub, msg, self._add_muscle)
+            self.live.desired.append(*sample)
 
     def _add_muscle(self, msg: Float64MultiArray) -> None:
         try:
@@ -168,29 +169,13 @@ class Optimizer(FingerTapNode):
         except MessageError as exc:
             self.rejections.reject("muscle_states", exc)
             return
-        self.effort.append(float(activation @ activation))
-
-    def live_cost(self) -> tuple[float, float, float] | None:
-        """(J1, J2, J) over the last ``cost_cycles`` cycles of the current task, None until there is enough data."""
-        if len(self.joint) < 2 or len(self.desired) < 2 or not self.effort:
-            return None
-        task = self.task.task
-        joint = np.array(self.joint, dtype=float)
-        desired = np.array(self.desired, dtype=float)
-        end = min(joint[-1, 0], desired[-1, 0])
-        start = end - self.cost_cycles / task.frequency * 1e9
-        if joint[0, 0] > start or desired[0, 0] > start:
-            return None
-        window = desired[(desired[:, 0] >= start) & (desired[:, 0] <= end)]
-        theta = np.interp(window[:, 0], joint[:, 0], joint[:, 1])
-        j2 = float(np.mean(((theta - window[:, 1]) / task.amplitude) ** 2))
-        samples = int(np.count_nonzero(joint[:, 0] >= start))
-        j1 = float(np.mean(list(self.effort)[-samples:]))
-        return j1, j2, total_cost(self.task, j1, j2)
+        self.live.effort.append(float(activation @ activation))
 
     def publish_cost(self) -> None:
-        """Timer: publish ``tracking_cost`` when a full window is there."""
-        if (cost := self.live_cost()) is not None:
+        """Timer: take the samples that came since the last tick; publish ``tracking_cost`` once a window is full."""
+        for subscription in (self.joint_sub, self.desired_sub, self.muscle_sub):
+            take_waiting(subscription, subscription.callback)
+        if (cost := self.live.cost(self.task, self.cost_cycles)) is not None:
             self.cost_pub.publish(cost_message(*cost))
 
     def close(self) -> None:

@@ -17,8 +17,11 @@ time, so ``joint_states`` and ``desired_joint_states`` share one time line.
 ``tick_rate`` that catches up on what is due; physics follows as the commands for it come
 in, and holds the last command only when none has come for ``STALE_COMMAND`` s (the
 generator is gone). ``real_time_factor`` 0 runs in lockstep: physics advances only by the
-commands it receives, and ``/clock`` moves on by ``lockstep_window`` whenever every command
-up to it has been used, so the generator sends a window of commands per exchange.
+commands it receives, and ``/clock`` moves on by ``lockstep_window`` whenever fewer than half
+a window of commands is left unused, so the generator sends a window of commands per exchange
+while the simulator still integrates the last one (``/clock`` leads ``joint_states`` by at
+most 1.5 windows). Each batch of commands received in one wake-up is integrated in one call
+of the compiled :func:`~finger_tap.model.simulation.integrate_held`.
 ``~/reset`` (std_srvs/Trigger) restarts from the initial state at the current time.
 """
 
@@ -36,13 +39,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from finger_tap.model.dynamics import rk4_step
 from finger_tap.model.parameters import ParameterError
-from finger_tap.model.simulation import initial_state, muscle_outputs
+from finger_tap.model.simulation import initial_state, integrate_held, muscle_outputs
 from finger_tap.nodes.common import STREAM_QOS, FingerTapNode, drain, main_for
 from finger_tap.ros.messages import (
-    MessageError,
-    decode_excitation,
+    ExcitationStream,
     joint_state_message,
     muscle_states_message,
     set_stamp,
@@ -87,11 +88,11 @@ class Simulator(FingerTapNode):
 
         self.queue: deque[tuple[float, float]] = deque()
         self.u = (0.0, 0.0)  #: the held command
-        self.x: tuple[float, ...] | None = None  #: state, None until the first command
+        self.x: np.ndarray | None = None  #: state (6,), None until the first command
         self.t_ns = 0  #: physics time
         self.slots = 0
         self.held = 0
-        self._batch: list[tuple[int, tuple[float, ...], tuple[float, float]]] = []
+        self._batch: list[tuple[int, np.ndarray, np.ndarray]] = []  #: (stamp ns, state, command) to publish
         #: simulation time (/clock): one interval until the first command, then paced or lockstep
         self.sim_ns = self.slot_ns if self.publish_clock else self.get_clock().now().nanoseconds
         self._anchor = (self.sim_ns, time.monotonic_ns())
@@ -104,8 +105,9 @@ class Simulator(FingerTapNode):
         self._joint_msg = joint_state_message()
         self._muscle_msg = muscle_states_message()
         self._clock_msg = ClockMsg()
+        self._excitations = ExcitationStream()
         self.excitation_sub = self.create_subscription(
-            Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS)
+            Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.rtf > 0.0:
@@ -120,41 +122,39 @@ class Simulator(FingerTapNode):
     def _warm_up(self) -> None:
         """Load the compiled model functions now, not in the first (timed) wake-up."""
         x = initial_state(self.params, np.zeros(2))
-        muscle_outputs(self.params, np.array([rk4_step(*x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.h, self._p)]))
+        muscle_outputs(self.params, integrate_held(self._p, x, np.zeros((1, 2)), self.substeps, self.h))
 
-    def on_excitation(self, msg: Float64MultiArray) -> None:
+    def on_excitation(self, msg: bytes) -> None:
         """Queue this and every waiting command, then integrate what may be integrated."""
-        drain(self.excitation_sub, msg, self._queue_command)
+        batch: list[bytes] = []
+        drain(self.excitation_sub, msg, batch.append)
+        commands, errors = self._excitations.decode(batch)
+        for error in errors:  # dropped: the last good command stays held
+            self.rejections.reject("muscle_excitation", error)
+        self.queue.extend(map(tuple, commands.tolist()))
         self._last_command = time.monotonic()
         self._advance()
-
-    def _queue_command(self, msg: Float64MultiArray) -> None:
-        try:
-            self.queue.append(decode_excitation(msg))
-        except MessageError as exc:  # dropped: the last good command stays held
-            self.rejections.reject("muscle_excitation", exc)
 
     def _start(self) -> None:
         """Begin the motion at the current simulation time from the initial state for the first command."""
         self.t_ns = self.sim_ns
         self._anchor = (self.sim_ns, time.monotonic_ns())
         self.u = self.queue[0]
-        self.x = tuple(initial_state(self.params, np.array(self.u)))
-        self._batch.append((self.t_ns, self.x, self.u))
+        self.x = initial_state(self.params, np.array(self.u))
+        self._batch.append((self.t_ns, self.x, np.array(self.u)))
         self.get_logger().info(f"motion starts at t = {self.t_ns * 1e-9:.6f} s")
 
-    def _step(self, u: tuple[float, float]) -> None:
-        """Integrate one command interval holding ``u``."""
-        self.u = u
-        uf, ue = u
-        x = self.x
-        for _ in range(self.substeps):
-            x = rk4_step(*x, uf, ue, uf, ue, uf, ue, self.h, self._p)
-        self.x = x
-        self.t_ns += self.slot_ns
-        self.slots += 1
-        if self.slots % self.publish_every == 0:
-            self._batch.append((self.t_ns, x, u))
+    def _integrate(self, commands: list[tuple[float, float]]) -> None:
+        """Integrate one command interval per command, each held; collect every publish_every-th state."""
+        if not commands:
+            return
+        u = np.array(commands)
+        states = integrate_held(self._p, self.x, u, self.substeps, self.h)
+        for i in range((-self.slots - 1) % self.publish_every, len(commands), self.publish_every):
+            self._batch.append((self.t_ns + (i + 1) * self.slot_ns, states[i], u[i]))
+        self.x, self.u = states[-1], commands[-1]
+        self.t_ns += len(commands) * self.slot_ns
+        self.slots += len(commands)
 
     def _advance(self) -> None:
         """Use the queued commands (paced: up to the clock); publish; in lockstep move the clock on."""
@@ -163,14 +163,16 @@ class Simulator(FingerTapNode):
                 return
             self._start()
         paced = self.rtf > 0.0
-        while self.queue and (not paced or self.t_ns <= self.sim_ns):
-            self._step(self.queue.popleft())
+        usable = len(self.queue)
+        if paced:  # the commands for intervals starting up to the clock
+            usable = min(usable, max(0, (self.sim_ns - self.t_ns) // self.slot_ns + 1))
+        self._integrate([self.queue.popleft() for _ in range(usable)])
         if paced and time.monotonic() - self._last_command > STALE_COMMAND:
-            while self.t_ns <= self.sim_ns - self.slot_ns:
-                self.held += 1
-                self._step(self.u)
+            held = max(0, (self.sim_ns - self.t_ns) // self.slot_ns)  # intervals ending up to the clock
+            self.held += held
+            self._integrate([self.u] * held)
         self._flush()
-        if not paced and self.t_ns > self.sim_ns:
+        if not paced and self.t_ns > self.sim_ns - self.window_ns // 2:
             self.sim_ns += self.window_ns
             self._publish_clock()
 
@@ -221,18 +223,18 @@ class Simulator(FingerTapNode):
         if not self._batch:
             return
         states = np.array([x for _, x, _ in self._batch])
+        u = np.array([u for _, _, u in self._batch])
         velocity, force, torque = muscle_outputs(self.params, states)
+        joint_rows = np.column_stack([states[:, 0], states[:, 1], torque]).tolist()
+        # row m of muscle_states: excitation, activation, fiber_length, fiber_velocity, tendon_force
+        muscle_rows = np.column_stack([u[:, 0], states[:, 2], states[:, 4], velocity[:, 0], force[:, 0],
+                                       u[:, 1], states[:, 3], states[:, 5], velocity[:, 1], force[:, 1]]).tolist()
         joint, muscle = self._joint_msg, self._muscle_msg
-        for i, (t_ns, x, u) in enumerate(self._batch):
+        for (t_ns, _, _), (theta, omega, torque_i), row in zip(self._batch, joint_rows, muscle_rows, strict=True):
             set_stamp(joint, t_ns)
-            joint.position[0] = x[0]
-            joint.velocity[0] = x[1]
-            joint.effort[0] = torque[i]
+            joint.position[0], joint.velocity[0], joint.effort[0] = theta, omega, torque_i
             self.joint_pub.publish(joint)
-            d = muscle.data
-            for m in range(2):  # row m: excitation, activation, fiber_length, fiber_velocity, tendon_force
-                d[5 * m], d[5 * m + 1], d[5 * m + 2] = u[m], x[2 + m], x[4 + m]
-                d[5 * m + 3], d[5 * m + 4] = velocity[i, m], force[i, m]
+            muscle.data = row
             self.muscle_pub.publish(muscle)
         self._batch.clear()
 
@@ -241,8 +243,8 @@ class Simulator(FingerTapNode):
         if self.x is None:
             response.success, response.message = False, "no command received yet"
             return response
-        self.x = tuple(initial_state(self.params, np.array(self.u)))
-        self._batch.append((self.t_ns, self.x, self.u))
+        self.x = initial_state(self.params, np.array(self.u))
+        self._batch.append((self.t_ns, self.x, np.array(self.u)))
         self._flush()
         response.success, response.message = True, f"reset at t = {self.t_ns * 1e-9:.6f} s"
         self.get_logger().info(response.message)

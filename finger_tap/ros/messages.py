@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -83,17 +84,24 @@ def _dims(*spec: tuple[str, int]) -> list[MultiArrayDimension]:
     ]
 
 
+def _check_shape(msg: Float64MultiArray, spec: Sequence[tuple[str, int]], offset: int = 0,
+                 optional_layout: bool = True) -> None:
+    """Check the layout of ``msg`` against ``spec`` (and ``offset``) and its data length."""
+    dims = msg.layout.dim
+    if (dims or not optional_layout) and (
+            len(dims) != len(spec) or msg.layout.data_offset != offset
+            or any(d.label != label or d.size != size for d, (label, size) in zip(dims, spec, strict=False))):
+        got = [(d.label, d.size) for d in dims]
+        raise MessageError(f"layout {got} offset {msg.layout.data_offset}, expected {list(spec)} offset {offset}")
+    size = offset + math.prod(s for _, s in spec)
+    if len(msg.data) != size:
+        raise MessageError(f"{len(msg.data)} values, expected {size}")
+
+
 def _check_array(msg: Float64MultiArray, spec: Sequence[tuple[str, int]], offset: int = 0,
                  optional_layout: bool = True) -> np.ndarray:
     """The data of ``msg`` after the offset, checked against the layout and for finiteness."""
-    dims = msg.layout.dim
-    if dims or not optional_layout:
-        got = [(d.label, d.size) for d in dims]
-        if got != list(spec) or msg.layout.data_offset != offset:
-            raise MessageError(f"layout {got} offset {msg.layout.data_offset}, expected {list(spec)} offset {offset}")
-    size = offset + int(np.prod([s for _, s in spec]))
-    if len(msg.data) != size:
-        raise MessageError(f"{len(msg.data)} values, expected {size}")
+    _check_shape(msg, spec, offset, optional_layout)
     data = np.asarray(msg.data, dtype=float)
     if not np.all(np.isfinite(data)):
         raise MessageError(f"non-finite value in {data.tolist()}")
@@ -120,10 +128,61 @@ def excitation_message() -> Float64MultiArray:
 
 def decode_excitation(msg: Float64MultiArray) -> tuple[float, float]:
     """(u_flexor, u_extensor) of a ``muscle_excitation`` message, each checked to be in [0, 1]."""
-    data = _check_array(msg, EXCITATION_LAYOUT)
-    if data.min() < 0.0 or data.max() > 1.0:
-        raise MessageError(f"excitation {data.tolist()} outside [0, 1]")
-    return float(data[0]), float(data[1])
+    _check_shape(msg, EXCITATION_LAYOUT)  # in plain Python: this runs for every sample of a 1 kHz stream
+    u_f, u_e = msg.data
+    if not (0.0 <= u_f <= 1.0 and 0.0 <= u_e <= 1.0):
+        finite = math.isfinite(u_f) and math.isfinite(u_e)
+        raise MessageError(f"{'excitation' if finite else 'non-finite value in'} [{u_f!r}, {u_e!r}]"
+                           + (" outside [0, 1]" if finite else ""))
+    return float(u_f), float(u_e)
+
+
+class ExcitationStream:
+    """``muscle_excitation`` samples as serialized (CDR) messages, many at a time, for 1 kHz streams.
+
+    Publishing serialized bytes skips rclpy's per-message conversion (measured 17 vs 9 us
+    per message), and taking them serialized skips the conversion back (13 vs 2 us). A
+    message is this node's own layout (``dim`` ``muscle`` (2)) followed by the two values,
+    so a batch is one array operation; any other message (an empty layout from a hand-typed
+    ``ros2 topic pub``, a malformed one) is deserialized and checked by
+    :func:`decode_excitation`, which also gives the reason for a rejection.
+    """
+
+    def __init__(self) -> None:
+        template = serialize_message(excitation_message())
+        if template[:2] != b"\x00\x01":  # CDR little endian: the values are the last 16 bytes as '<f8'
+            raise RuntimeError(f"unexpected CDR encapsulation {template[:4]!r}")
+        self._prefix = template[:-16]
+        self._header = np.frombuffer(self._prefix, dtype=np.uint8)
+        self.size = len(template)  #: bytes per message
+
+    def encode(self, u: np.ndarray) -> list[bytes]:
+        """Serialized messages of the (n, 2) excitations ``u`` (flexor, extensor)."""
+        u = np.asarray(u, dtype="<f8").reshape(-1, 2)
+        buffer = np.empty((u.shape[0], self.size), dtype=np.uint8)
+        buffer[:, : -16] = self._header
+        buffer[:, -16:] = u.view(np.uint8).reshape(-1, 16)
+        blob = buffer.tobytes()
+        return [blob[i : i + self.size] for i in range(0, len(blob), self.size)]
+
+    def decode(self, raw: Sequence[bytes]) -> tuple[np.ndarray, list[MessageError]]:
+        """The (m, 2) valid excitations of ``raw`` in order, and why each of the others was rejected."""
+        own = np.array([len(r) == self.size and r.startswith(self._prefix) for r in raw], dtype=bool)
+        u = np.zeros((len(raw), 2))
+        if own.any():
+            blob = b"".join(r for r, o in zip(raw, own, strict=True) if o)
+            u[own] = np.frombuffer(blob, dtype=np.uint8).reshape(-1, self.size)[:, -16:].copy().view("<f8")
+        good = own & np.all((u >= 0.0) & (u <= 1.0), axis=1)  # NaN fails too
+        errors = []
+        for i in np.flatnonzero(~good).tolist():
+            try:
+                u[i] = decode_excitation(deserialize_message(raw[i], Float64MultiArray))
+                good[i] = True
+            except MessageError as exc:
+                errors.append(exc)
+            except Exception as exc:  # not even a Float64MultiArray: the CDR does not parse
+                errors.append(MessageError(f"undecodable message ({exc})"))
+        return u[good], errors
 
 
 def muscle_states_message() -> Float64MultiArray:

@@ -1,0 +1,49 @@
+"""Zero-order-hold integration of sampled commands (the simulator node's step), against the scalar step and
+the continuous excitation it samples."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_tap.model import defaults, initial_state, load_coefficients, simulate
+from finger_tap.model.dynamics import rk4_step
+from finger_tap.model.simulation import integrate_held
+
+DATA = Path(__file__).parent / "data"
+STEP = defaults().simulation.time_step
+
+
+def test_held_commands_follow_the_scalar_rk4_step():
+    params = defaults()
+    p = params.packed()
+    u = np.random.default_rng(3).uniform(0.0, 1.0, (40, 2))
+    x0 = initial_state(params, u[0])
+    states = integrate_held(p, x0, u, 2, STEP)
+    x = tuple(x0)
+    for i, (u_f, u_e) in enumerate(u):
+        for _ in range(2):
+            x = rk4_step(*x, u_f, u_e, u_f, u_e, u_f, u_e, STEP, p)
+        np.testing.assert_array_equal(states[i], x)
+
+
+def test_midpoint_samples_held_converge_to_the_continuous_excitation():
+    """Commands sampled at the middle of their hold interval: theta converges at least at first order."""
+    exc = load_coefficients(DATA / "coefficients_6hz.yaml")
+    params = defaults().replace(**{"task.frequency": exc.frequency})
+    reference = simulate(params, exc, t_end=0.5)  # RK4 at STEP with the series at every stage time
+    x0 = initial_state(params, exc.evaluate(np.zeros(1))[0])
+    errors = []
+    for substeps in (4, 2, 1):
+        interval = substeps * STEP
+        n = round(0.5 / interval)
+        commands = exc.evaluate((np.arange(n) + 0.5) * interval)
+        theta = integrate_held(params.packed(), x0, commands, substeps, STEP)[:, 0]
+        errors.append(np.max(np.abs(theta - reference.theta[substeps::substeps])))
+    assert errors[-1] < 2e-3  # rad, at 0.5 ms holds
+    assert errors[0] > errors[1] > errors[2] and errors[0] / errors[2] > 4.0, errors  # measured 7.3e-4, 4.7e-4, 1.2e-4
+
+
+def test_commands_must_be_pairs():
+    with pytest.raises(ValueError):
+        integrate_held(defaults().packed(), np.zeros(6), np.zeros(3), 1, STEP)
