@@ -130,10 +130,19 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
         {"type": "ineq", "fun": lambda z: u0 - lower + GS @ z, "jac": lambda z: GS},
         {"type": "ineq", "fun": lambda z: 1.0 - u0 - GS @ z, "jac": lambda z: -GS},
     ]
+    last: dict[bytes, float] = {}  # SLSQP asks for J, then for the gradient at the same point
+
+    def cost(z: np.ndarray) -> float:
+        last.clear()
+        last[z.tobytes()] = J = objective.cost(scaling.to_x(z))
+        return J
+
+    def gradient(z: np.ndarray) -> np.ndarray:
+        return objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix, step=DIRECTION_STEP,
+                                                       cost=last.get(z.tobytes()))[1]
+
     res = minimize(
-        lambda z: objective.cost(scaling.to_x(z)), np.zeros(x.size),
-        jac=lambda z: objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix,
-                                                              step=DIRECTION_STEP)[1],
+        cost, np.zeros(x.size), jac=gradient,
         constraints=bounds, method="SLSQP", options={"maxiter": iterations, "ftol": 1e-12},
     )
     return scaling.to_x(res.x), int(res.nit), scaling

@@ -87,7 +87,7 @@ class Objective:
         return r[0], (r[1 : self.size + 1] - r[self.size + 1 :]).T / (2.0 * FD_STEP)
 
     def cost_and_directional_gradient(self, x: np.ndarray, directions: np.ndarray, central: bool = False,
-                                      step: float = FD_STEP) -> tuple[float, np.ndarray]:
+                                      step: float = FD_STEP, cost: float | None = None) -> tuple[float, np.ndarray]:
         """J(x) and the differences of J along the columns d_i of ``directions``: dJ/dz for x = x0 + S z.
 
         Forward, (J(x + h d_i) - J(x)) / h, 2K + 2 simulations; or central,
@@ -95,6 +95,8 @@ class Objective:
         makes J's curvature about 1 only along its stiff directions; along its flattest ones
         the true curvature is far larger (the a_min clamp, large residuals), so the local
         stage uses a much smaller step than FD_STEP (:data:`finger_tap.optim.local.DIRECTION_STEP`).
+        ``cost``, J(x) if already known, leaves x out of the forward batch (an even batch of 2K
+        splits evenly over two cores).
         """
         x = np.asarray(x, dtype=float).ravel()
         steps = step * np.asarray(directions).T
@@ -102,6 +104,8 @@ class Objective:
             j = self.costs(np.vstack([x, x + steps, x - steps]))
             n = steps.shape[0]
             return float(j[0]), (j[1 : n + 1] - j[n + 1 :]) / (2.0 * step)
+        if cost is not None:
+            return float(cost), (self.costs(x + steps) - cost) / step
         j = self.costs(np.vstack([x, x + steps]))
         return float(j[0]), (j[1:] - j[0]) / step
 
