@@ -110,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
     duration = positive("--duration", args.duration)
     positive("--rate", args.rate)
     positive("--publish-rate", args.publish_rate)
-    if abs(args.rate / args.publish_rate - round(args.rate / args.publish_rate)) > 1e-9 or args.publish_rate > args.rate:
+    ratio = args.rate / args.publish_rate
+    if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
         raise InputError(f"--publish-rate must divide --rate ({args.rate:g} Hz) a whole number of times, "
                          f"got {args.publish_rate:g} Hz")
     if not (math.isfinite(args.real_time_factor) and args.real_time_factor >= 0):

@@ -92,7 +92,7 @@ class Simulator(FingerTapNode):
         self.t_ns = 0  #: physics time
         self.slots = 0
         self.held = 0
-        self._batch: list[tuple[int, np.ndarray, np.ndarray]] = []  #: (stamp ns, state, command) to publish
+        self._batch: list[tuple[int, np.ndarray, tuple[float, float]]] = []  #: (stamp ns, state, command) to publish
         #: simulation time (/clock): one interval until the first command, then paced or lockstep
         self.sim_ns = self.slot_ns if self.publish_clock else self.get_clock().now().nanoseconds
         self._anchor = (self.sim_ns, time.monotonic_ns())
@@ -131,7 +131,7 @@ class Simulator(FingerTapNode):
         commands, errors = self._excitations.decode(batch)
         for error in errors:  # dropped: the last good command stays held
             self.rejections.reject("muscle_excitation", error)
-        self.queue.extend(map(tuple, commands.tolist()))
+        self.queue.extend(commands)
         self._last_command = time.monotonic()
         self._advance()
 
@@ -141,17 +141,16 @@ class Simulator(FingerTapNode):
         self._anchor = (self.sim_ns, time.monotonic_ns())
         self.u = self.queue[0]
         self.x = initial_state(self.params, np.array(self.u))
-        self._batch.append((self.t_ns, self.x, np.array(self.u)))
+        self._batch.append((self.t_ns, self.x, self.u))
         self.get_logger().info(f"motion starts at t = {self.t_ns * 1e-9:.6f} s")
 
     def _integrate(self, commands: list[tuple[float, float]]) -> None:
         """Integrate one command interval per command, each held; collect every publish_every-th state."""
         if not commands:
             return
-        u = np.array(commands)
-        states = integrate_held(self._p, self.x, u, self.substeps, self.h)
+        states = integrate_held(self._p, self.x, np.array(commands), self.substeps, self.h)
         for i in range((-self.slots - 1) % self.publish_every, len(commands), self.publish_every):
-            self._batch.append((self.t_ns + (i + 1) * self.slot_ns, states[i], u[i]))
+            self._batch.append((self.t_ns + (i + 1) * self.slot_ns, states[i], commands[i]))
         self.x, self.u = states[-1], commands[-1]
         self.t_ns += len(commands) * self.slot_ns
         self.slots += len(commands)
@@ -223,18 +222,15 @@ class Simulator(FingerTapNode):
         if not self._batch:
             return
         states = np.array([x for _, x, _ in self._batch])
-        u = np.array([u for _, _, u in self._batch])
         velocity, force, torque = muscle_outputs(self.params, states)
-        joint_rows = np.column_stack([states[:, 0], states[:, 1], torque]).tolist()
-        # row m of muscle_states: excitation, activation, fiber_length, fiber_velocity, tendon_force
-        muscle_rows = np.column_stack([u[:, 0], states[:, 2], states[:, 4], velocity[:, 0], force[:, 0],
-                                       u[:, 1], states[:, 3], states[:, 5], velocity[:, 1], force[:, 1]]).tolist()
         joint, muscle = self._joint_msg, self._muscle_msg
-        for (t_ns, _, _), (theta, omega, torque_i), row in zip(self._batch, joint_rows, muscle_rows, strict=True):
+        for (t_ns, _, u), x, v, f, tau in zip(self._batch, states.tolist(), velocity.tolist(), force.tolist(),
+                                             torque.tolist(), strict=True):
             set_stamp(joint, t_ns)
-            joint.position[0], joint.velocity[0], joint.effort[0] = theta, omega, torque_i
+            joint.position[0], joint.velocity[0], joint.effort[0] = x[0], x[1], tau
             self.joint_pub.publish(joint)
-            muscle.data = row
+            # row m: excitation, activation, fiber_length, fiber_velocity, tendon_force
+            muscle.data = [u[0], x[2], x[4], v[0], f[0], u[1], x[3], x[5], v[1], f[1]]
             self.muscle_pub.publish(muscle)
         self._batch.clear()
 
@@ -244,7 +240,7 @@ class Simulator(FingerTapNode):
             response.success, response.message = False, "no command received yet"
             return response
         self.x = initial_state(self.params, np.array(self.u))
-        self._batch.append((self.t_ns, self.x, np.array(self.u)))
+        self._batch.append((self.t_ns, self.x, self.u))
         self._flush()
         response.success, response.message = True, f"reset at t = {self.t_ns * 1e-9:.6f} s"
         self.get_logger().info(response.message)

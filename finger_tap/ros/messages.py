@@ -19,6 +19,7 @@ so a hand-typed ``ros2 topic pub`` works; a layout that is present must match.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from typing import Protocol
 
@@ -38,6 +39,8 @@ MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_veloci
 COST_FIELDS = ("J1", "J2", "J")
 #: Header entries (data_offset) of ``excitation_coefficients``: frequency (Hz), amplitude (rad).
 COEFFICIENT_HEADER = 2
+#: The two values of a serialized ``muscle_excitation``, its last 16 bytes (CDR little endian).
+_TWO_DOUBLES = struct.Struct("<2d")
 
 
 class MessageError(InputError):
@@ -143,7 +146,8 @@ class ExcitationStream:
     Publishing serialized bytes skips rclpy's per-message conversion (measured 17 vs 9 us
     per message), and taking them serialized skips the conversion back (13 vs 2 us). A
     message is this node's own layout (``dim`` ``muscle`` (2)) followed by the two values,
-    so a batch is one array operation; any other message (an empty layout from a hand-typed
+    so encoding a batch is one array operation and decoding one is a byte comparison and an
+    unpack per message; any other message (an empty layout from a hand-typed
     ``ros2 topic pub``, a malformed one) is deserialized and checked by
     :func:`decode_excitation`, which also gives the reason for a rejection.
     """
@@ -165,24 +169,23 @@ class ExcitationStream:
         blob = buffer.tobytes()
         return [blob[i : i + self.size] for i in range(0, len(blob), self.size)]
 
-    def decode(self, raw: Sequence[bytes]) -> tuple[np.ndarray, list[MessageError]]:
-        """The (m, 2) valid excitations of ``raw`` in order, and why each of the others was rejected."""
-        own = np.array([len(r) == self.size and r.startswith(self._prefix) for r in raw], dtype=bool)
-        u = np.zeros((len(raw), 2))
-        if own.any():
-            blob = b"".join(r for r, o in zip(raw, own, strict=True) if o)
-            u[own] = np.frombuffer(blob, dtype=np.uint8).reshape(-1, self.size)[:, -16:].copy().view("<f8")
-        good = own & np.all((u >= 0.0) & (u <= 1.0), axis=1)  # NaN fails too
-        errors = []
-        for i in np.flatnonzero(~good).tolist():
+    def decode(self, raw: Sequence[bytes]) -> tuple[list[tuple[float, float]], list[MessageError]]:
+        """The valid (u_flexor, u_extensor) of ``raw`` in order, and why each of the others was rejected."""
+        values: list[tuple[float, float]] = []
+        errors: list[MessageError] = []
+        for data in raw:  # plain Python: about 1 us a message, a wake-up usually brings one to a few hundred
+            if len(data) == self.size and data.startswith(self._prefix):
+                u_f, u_e = _TWO_DOUBLES.unpack_from(data, self.size - 16)
+                if 0.0 <= u_f <= 1.0 and 0.0 <= u_e <= 1.0:  # NaN fails too
+                    values.append((u_f, u_e))
+                    continue
             try:
-                u[i] = decode_excitation(deserialize_message(raw[i], Float64MultiArray))
-                good[i] = True
+                values.append(decode_excitation(deserialize_message(data, Float64MultiArray)))
             except MessageError as exc:
                 errors.append(exc)
             except Exception as exc:  # not even a Float64MultiArray: the CDR does not parse
                 errors.append(MessageError(f"undecodable message ({exc})"))
-        return u[good], errors
+        return values, errors
 
 
 def muscle_states_message() -> Float64MultiArray:
