@@ -14,7 +14,8 @@ and the generator on sim time, the generator's first sample is then stamped with
 time, so ``joint_states`` and ``desired_joint_states`` share one time line.
 
 ``real_time_factor`` > 0 paces ``/clock`` against the wall clock with one timer at
-``tick_rate`` that catches up on what is due; physics follows as the commands for it come
+``tick_rate`` that takes the commands that came (their subscription is polled, so they cost no
+executor wake-ups of their own) and catches up on what is due; physics follows as the commands for it come
 in, and holds the last command only when none has come for ``STALE_COMMAND`` s (the
 generator is gone). ``real_time_factor`` 0 runs in lockstep: physics advances only by the
 commands it receives, and ``/clock`` moves on by ``lockstep_window`` whenever fewer than half
@@ -41,7 +42,14 @@ from std_srvs.srv import Trigger
 
 from finger_tap.model.parameters import ParameterError
 from finger_tap.model.simulation import initial_state, integrate_held, muscle_outputs
-from finger_tap.nodes.common import STREAM_QOS, FingerTapNode, drain, main_for
+from finger_tap.nodes.common import (
+    POLLED_QOS,
+    STREAM_QOS,
+    FingerTapNode,
+    PolledCallbackGroup,
+    main_for,
+    take_waiting,
+)
 from finger_tap.ros.messages import (
     ExcitationStream,
     joint_state_message,
@@ -106,8 +114,13 @@ class Simulator(FingerTapNode):
         self._muscle_msg = muscle_states_message()
         self._clock_msg = ClockMsg()
         self._excitations = ExcitationStream()
-        self.excitation_sub = self.create_subscription(
-            Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS, raw=True)
+        if self.rtf > 0.0:  # paced: the tick takes the commands (no executor wake-up per command)
+            self.excitation_sub = self.create_subscription(
+                Float64MultiArray, "muscle_excitation", self._receive, POLLED_QOS, raw=True,
+                callback_group=PolledCallbackGroup())
+        else:  # lockstep: every command batch wakes the node
+            self.excitation_sub = self.create_subscription(
+                Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.rtf > 0.0:
@@ -125,15 +138,25 @@ class Simulator(FingerTapNode):
         muscle_outputs(self.params, integrate_held(self._p, x, np.zeros((1, 2)), self.substeps, self.h))
 
     def on_excitation(self, msg: bytes) -> None:
-        """Queue this and every waiting command, then integrate what may be integrated."""
-        batch: list[bytes] = []
-        drain(self.excitation_sub, msg, batch.append)
+        """Lockstep: queue this and every waiting command, then integrate them."""
+        batch = [msg]
+        take_waiting(self.excitation_sub, batch.append)
+        self._receive(batch)
+        self._advance()
+
+    def _receive(self, batch: list[bytes]) -> None:
+        """Queue the valid commands of ``batch`` (serialized), in order; count the others."""
         commands, errors = self._excitations.decode(batch)
         for error in errors:  # dropped: the last good command stays held
             self.rejections.reject("muscle_excitation", error)
         self.queue.extend(commands)
         self._last_command = time.monotonic()
-        self._advance()
+
+    def _take_commands(self) -> None:
+        """Paced: take the commands that came since the last tick."""
+        batch: list[bytes] = []
+        if take_waiting(self.excitation_sub, batch.append):
+            self._receive(batch)
 
     def _start(self) -> None:
         """Begin the motion at the current simulation time from the initial state for the first command."""
@@ -176,7 +199,8 @@ class Simulator(FingerTapNode):
             self._publish_clock()
 
     def on_tick(self) -> None:
-        """Paced mode: move simulation time on with the wall clock, then integrate what has come."""
+        """Paced mode: take the commands that came, move simulation time on with the wall clock, integrate."""
+        self._take_commands()
         now = time.monotonic_ns()
         if self.x is not None:
             anchor_sim, anchor_wall = self._anchor
@@ -185,7 +209,7 @@ class Simulator(FingerTapNode):
                 self._anchor = (self.sim_ns, now)
                 target = self.sim_ns
             self.sim_ns = max(self.sim_ns, target)
-            self._advance()
+        self._advance()  # the first command starts the motion
         self._publish_clock()
 
     def on_idle(self) -> None:
