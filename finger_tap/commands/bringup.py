@@ -65,15 +65,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
                    real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
-                   quick: bool = False, run_dir: str = "runs/bringup") -> list[NodeProcess]:
+                   quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0) -> list[NodeProcess]:
     """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
+    The motion starts once ``listeners`` joint_states subscribers are matched (the simulator's
+    ``wait_for_listeners``).
     """
     task = {"task.frequency": frequency}
     return [
         NodeProcess("simulator", {**task, "publish_clock": True, "real_time_factor": real_time_factor,
-                                  "command_rate": rate, "publish_rate": publish_rate}, params_file),
+                                  "command_rate": rate, "publish_rate": publish_rate,
+                                  "wait_for_listeners": listeners}, params_file),
         NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
                                              "coefficients_file": coefficients or ""}, params_file),
         NodeProcess("optimizer", {**task, "use_sim_time": True, "frequency": frequency,
@@ -125,9 +128,11 @@ def run(args: argparse.Namespace) -> int:
                              f"({excitation.frequency:g} Hz)")
         frequency = excitation.frequency
     params_file = str(Path(args.params).resolve()) if args.params else str(default_parameters_path())
+    recorder = recorder_process(args)
+    # the motion starts once the observer, the optimizer and a recorder all listen: none misses its start
     nodes = node_processes(params_file=params_file, frequency=frequency, coefficients=args.coefficients,
                            real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
-                           quick=args.quick, run_dir=args.run_dir)
+                           quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None))
 
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
@@ -140,7 +145,6 @@ def run(args: argparse.Namespace) -> int:
     observer = Observer(params.task.fourier_order)
     group = ProcessGroup(args.run_dir, ros_environment())
     finished = False
-    recorder = recorder_process(args)
     try:
         if recorder is not None:  # first: it subscribes to the contract topics before anything is published
             group.start_node(recorder)

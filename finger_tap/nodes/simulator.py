@@ -83,6 +83,10 @@ class Simulator(FingerTapNode):
         self.window_ns = round(NS * float(self.declare(
             "lockstep_window", 0.2, "simulated s of commands the generator sends per /clock step in lockstep")))
         self.publish_clock = bool(self.declare("publish_clock", False, "publish /clock (rosgraph_msgs/Clock)"))
+        self.listeners = int(self.declare("wait_for_listeners", 0, "with publish_clock: /clock, and so the motion, "
+                                          "starts once joint_states has this many matched subscribers"))
+        if self.listeners < 0:
+            raise ParameterError(f"node 'simulator': 'wait_for_listeners' must be >= 0, got {self.listeners}")
         if not (math.isfinite(self.rtf) and 0.0 <= self.rtf <= 1000.0):
             raise ParameterError(f"node 'simulator': 'real_time_factor' must be in [0, 1000], got {self.rtf!r}")
         self.slot_ns = round(NS / self.command_rate)
@@ -231,10 +235,13 @@ class Simulator(FingerTapNode):
         """Send /clock; before the first command only once a command publisher is matched.
 
         A sim-time generator sends its first samples on the first /clock it sees: sent before
-        this node's subscription matched them, they would be lost and nothing would move.
+        this node's subscription matched them, they would be lost and nothing would move. With
+        ``wait_for_listeners`` it also waits for that many joint_states subscribers (a recorder
+        that must see the motion from its start).
         """
         if self.x is None and self._matched_at is None:
-            if self.excitation_sub.get_publisher_count() == 0:
+            if (self.excitation_sub.get_publisher_count() == 0
+                    or self.joint_pub.get_subscription_count() < self.listeners):
                 return
             self._matched_at = time.monotonic()
         if self.clock_pub is not None:
