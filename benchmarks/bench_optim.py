@@ -47,6 +47,8 @@ def sweep() -> None:
 def quality(frequencies=(2.0, 6.0, 7.0), factor: int = 5) -> None:
     for f in frequencies:
         base = optimize(_at(f))
+        # 5x every budget knob (CMA-ES evaluations, starts, rounds per start); the larger run
+        # contains the default one (same seed), see SolveSettings.scaled
         big = optimize(_at(f), settings=SolveSettings().scaled(factor))
         gain = (base.J - big.J) / base.J
         print(f"{f:g} Hz: J {base.J:.6g} ({base.solve_seconds:.0f} s) -> {factor}x budget {big.J:.6g} "

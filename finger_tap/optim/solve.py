@@ -6,11 +6,12 @@ Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
    initial excitation (continuation from a neighbouring frequency), repaired onto
    the bound (the guess onto a_min <= u <= 1: below a_min u acts as a_min, see
    feasibility);
-2. global stage: CMA-ES on the offset, gain and delay of each muscle's waveform of
-   the better candidate (:mod:`finger_tap.optim.global_search`);
-3. local stage: scaled SLSQP (:mod:`finger_tap.optim.local`) from the ``starts``
-   best distinct points found, raced round by round (a start far behind the leader
-   is dropped);
+2. global stage: one CMA-ES run per start, on the offset, gain and delay of each
+   muscle's waveform of the better candidate (:mod:`finger_tap.optim.global_search`),
+   each with its own seed and an equal share of the budget;
+3. local stage: scaled SLSQP (:mod:`finger_tap.optim.local`) from each run's best
+   point (the first run's competes with the candidates), raced round by round (a
+   start far behind the leader is dropped; the margin narrows round by round);
 4. the best optimum is repaired exactly onto the bound on the 10x finer check grid
    and re-simulated; the spread of J over the starts says how reproducible it is.
 """
