@@ -118,13 +118,10 @@ class Simulator(FingerTapNode):
         self._muscle_msg = muscle_states_message()
         self._clock_msg = ClockMsg()
         self._excitations = ExcitationStream()
-        if self.rtf > 0.0:  # paced: the tick takes the commands (no executor wake-up per command)
-            self.excitation_sub = self.create_subscription(
-                Float64MultiArray, "muscle_excitation", self._receive, POLLED_QOS, raw=True,
-                callback_group=PolledCallbackGroup())
-        else:  # lockstep: every command batch wakes the node
-            self.excitation_sub = self.create_subscription(
-                Float64MultiArray, "muscle_excitation", self.on_excitation, STREAM_QOS, raw=True)
+        paced = self.rtf > 0.0  # paced, the tick takes the commands (no executor wake-up per command)
+        self.excitation_sub = self.create_subscription(
+            Float64MultiArray, "muscle_excitation", self.on_excitation, POLLED_QOS if paced else STREAM_QOS,
+            raw=True, callback_group=PolledCallbackGroup() if paced else None)
         self.create_service(Trigger, "~/reset", self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.rtf > 0.0:
@@ -142,7 +139,7 @@ class Simulator(FingerTapNode):
         muscle_outputs(self.params, integrate_held(self._p, x, np.zeros((1, 2)), self.substeps, self.h))
 
     def on_excitation(self, msg: bytes) -> None:
-        """Lockstep: queue this and every waiting command, then integrate them."""
+        """Lockstep (paced, the tick takes them): queue this and every waiting command, then integrate them."""
         batch = [msg]
         take_waiting(self.excitation_sub, batch.append)
         self._receive(batch)
