@@ -78,7 +78,7 @@ class Simulator(FingerTapNode):
                                               "joint_states and muscle_states per simulated s, Hz")
         self.command_rate = self.declare_rate("command_rate", 1000.0, "muscle_excitation samples per simulated s "
                                               "(the generator's rate), Hz; each is held for 1/command_rate")
-        self.tick_rate = self.declare_rate("tick_rate", 1000.0, "wall-clock wake-ups per s when paced, Hz")
+        self.tick_rate = self.declare_rate("tick_rate", 500.0, "wall-clock wake-ups per s when paced, Hz")
         self.rtf = float(self.declare("real_time_factor", 1.0, "simulated s per wall s; 0 = lockstep"))
         self.window_ns = round(NS * float(self.declare(
             "lockstep_window", 0.2, "simulated s of commands the generator sends per /clock step in lockstep")))
@@ -225,6 +225,10 @@ class Simulator(FingerTapNode):
             self.get_logger().warning("no command since the generator matched: moving /clock on by one interval")
             self.sim_ns += self.slot_ns
             self._matched_at = now
+        if self.rtf == 0.0 and self.x is not None and now - self._last_command > FIRST_COMMAND_RETRY:
+            self.get_logger().warning(
+                f"lockstep: no command for {now - self._last_command:.0f} s; physics at t = {self.t_ns * 1e-9:.6f} s "
+                f"waits for the commands up to /clock {self.sim_ns * 1e-9:.6f} s", throttle_duration_sec=10.0)
         if now - self._last_command > CLOCK_RETRY:
             self._publish_clock()
 
