@@ -47,7 +47,7 @@ the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) 
   ratio is not exactly one half.
 * **Solver.** CMA-ES on the waveform shape plus Gauss-Newton-scaled SLSQP instead of a GA plus
   fmincon (docs/OPTIMIZATION.md says why). J_spread and starts per case are in the tables;
-  solve_seconds were measured on a 2-core machine shared with other jobs (load average about 7).
+  solve_seconds are the wall times of the machine that ran the study, with whatever else it ran.
 """
 
 CASE_COLUMNS = ("frequency", "J", "J1", "J2", "tracking_share", "max_u_flexor", "max_u_extensor",
