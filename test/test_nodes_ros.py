@@ -14,12 +14,14 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from finger_tap.commands.bringup import node_processes
 from finger_tap.model import load_coefficients
 from finger_tap.nodes.common import STREAM_QOS
+from finger_tap.ros.messages import stamp_ns
 from finger_tap.ros.observer import Observer
 from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
@@ -135,13 +137,28 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
 
 
 @pytest.mark.parametrize("override, named", [
-    ("finger.mass:=-1.0", "finger.mass"), ("finger.masss:=1.0", "finger.masss"), ("rate:=0.0", "rate")])
+    ("finger.mass:=-1.0", "finger.mass"), ("finger.masss:=1.0", "finger.masss"), ("rate:=0.0", "rate"),
+    ("desired_rate:=300.0", "desired_rate")])
 def test_invalid_parameter_is_one_error_line_and_status_2(override, named):
     res = subprocess.run([sys.executable, "-m", "finger_tap.nodes", "excitation_generator", "--ros-args",
                           "--params-file", PARAMS, "-p", override], capture_output=True, text=True, timeout=120,
                          env=ros_environment(unique_domain_id(next(_SALT))))
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stderr and f"'{named}'" in res.stderr, res.stderr
+
+
+def test_desired_joint_states_come_at_the_publish_rate(loop, tmp_path):
+    """The bring-up's generator sends the reference at the simulator's publish_rate (100 Hz here)."""
+    group, observer = loop
+    desired: list[int] = []
+    observer.create_subscription(JointState, "desired_joint_states", lambda m: desired.append(stamp_ns(m)),
+                                 STREAM_QOS)
+    start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS, publish_rate=100.0)
+    enough = lambda: (len(desired) >= 30 and len(observer.stamps) >= 30) or bool(group.exited())  # noqa: E731
+    assert observer.spin_until(enough, 180), (len(desired), len(observer.stamps))
+    assert set(np.diff(desired).tolist()) == {10_000_000}, np.diff(desired)
+    assert set(np.diff(observer.stamps).tolist()) == {10_000_000}
+    assert all(status == 0 for status in group.stop(signal.SIGINT).values())
 
 
 def test_reset_restarts_from_the_initial_state(loop, tmp_path):
