@@ -47,6 +47,7 @@ from finger_tap.nodes.common import (
     STREAM_QOS,
     FingerTapNode,
     PolledCallbackGroup,
+    drain,
     main_for,
     take_waiting,
 )
@@ -67,6 +68,8 @@ CLOCK_RETRY = 0.02
 #: Before the first command: with a matched generator but no command for this long (wall, s),
 #: simulation time moves on by one interval so a sim-time generator wakes again.
 FIRST_COMMAND_RETRY = 5.0
+#: Lockstep: with no command for this long (wall, s) after the motion started, warn (the loop is stuck).
+LOCKSTEP_STALL = 5.0
 
 
 class Simulator(FingerTapNode):
@@ -140,8 +143,8 @@ class Simulator(FingerTapNode):
 
     def on_excitation(self, msg: bytes) -> None:
         """Lockstep (paced, the tick takes them): queue this and every waiting command, then integrate them."""
-        batch = [msg]
-        take_waiting(self.excitation_sub, batch.append)
+        batch: list[bytes] = []
+        drain(self.excitation_sub, msg, batch.append)
         self._receive(batch)
         self._advance()
 
@@ -225,7 +228,7 @@ class Simulator(FingerTapNode):
             self.get_logger().warning("no command since the generator matched: moving /clock on by one interval")
             self.sim_ns += self.slot_ns
             self._matched_at = now
-        if self.rtf == 0.0 and self.x is not None and now - self._last_command > FIRST_COMMAND_RETRY:
+        if self.rtf == 0.0 and self.x is not None and now - self._last_command > LOCKSTEP_STALL:
             self.get_logger().warning(
                 f"lockstep: no command for {now - self._last_command:.0f} s; physics at t = {self.t_ns * 1e-9:.6f} s "
                 f"waits for the commands up to /clock {self.sim_ns * 1e-9:.6f} s", throttle_duration_sec=10.0)

@@ -110,12 +110,6 @@ class Objective:
         return float(j[0]), (j[1:] - j[0]) / step
 
     def cost_and_gradient(self, x: np.ndarray, central: bool = False) -> tuple[float, np.ndarray]:
-        """J(x) and dJ/dx by forward (or central) differences of J, in one batch."""
-        x = np.asarray(x, dtype=float).ravel()
-        eye = FD_STEP * np.eye(self.size)
-        if central:
-            j = self.costs(np.vstack([x, x + eye, x - eye]))
-            return float(j[0]), (j[1 : self.size + 1] - j[self.size + 1 :]) / (2.0 * FD_STEP)
-        j = self.costs(np.vstack([x, x + eye]))
-        return float(j[0]), (j[1:] - j[0]) / FD_STEP
+        """J(x) and dJ/dx by forward (or central) differences of J, in one batch (along the coefficient axes)."""
+        return self.cost_and_directional_gradient(x, np.eye(self.size), central=central)
 
