@@ -50,14 +50,21 @@ def loop(monkeypatch, tmp_path):
         rclpy.try_shutdown()
 
 
+#: A topic each node publishes once it is up (its imports done, its node created).
+ADVERTISES = {"simulator": "joint_states", "excitation_generator": "muscle_excitation", "optimizer": "tracking_cost"}
+
+
 def start(group: ProcessGroup, observer: Observer, tmp_path: Path, names: tuple[str, ...], **kwargs) -> None:
-    """Start the bring-up's nodes named ``names``, the simulator first, once the observer sees it."""
+    """Start the bring-up's nodes named ``names``, the simulator first, once the observer sees it; return once
+    every node is up (a signal sent to a node still importing tests start-up, not the stop)."""
     nodes = {n.executable: n for n in node_processes(params_file=PARAMS, frequency=6.0, run_dir=str(tmp_path),
                                                      **kwargs)}
     group.start_node(nodes["simulator"])
     assert observer.spin_until(lambda: observer.count_publishers("joint_states") > 0, 120)
     for name in names:
         group.start_node(nodes[name])
+    assert observer.spin_until(lambda: all(observer.count_publishers(ADVERTISES[n]) > 0 for n in names)
+                               or bool(group.exited()), 180), "not every node came up"
 
 
 def wait_motion(observer: Observer, group: ProcessGroup, seconds: float, timeout: float = 180) -> None:

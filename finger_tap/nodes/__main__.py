@@ -6,12 +6,17 @@ of a KeyboardInterrupt traceback; ``rclpy.init`` then takes the signals over.
 """
 
 import importlib
+import os
 import signal
 import sys
 
 
 def _exit_quietly(signum: int, frame: object) -> None:
-    raise SystemExit(0)
+    # os._exit, not SystemExit: interpreter shutdown in the middle of an import can wait forever on a
+    # thread a half-imported library started (seen once: a node signalled while importing never ended)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":
