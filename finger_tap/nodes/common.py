@@ -32,6 +32,10 @@ from finger_tap.ros.messages import Rejections
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Streams a node takes on its own timer (:class:`PolledCallbackGroup`): 10 s at 1 kHz between two reads.
 POLLED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
+#: Monitoring streams taken on a timer (the optimizer's live cost): best effort, so a monitor that reads
+#: late never holds up the loop it watches (a reliable reader that falls behind makes the publisher wait
+#: for its acknowledgements and, in lockstep at 1 kHz, fail to publish).
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: excitation_coefficients: the last set is kept for late subscribers.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -31,7 +31,7 @@ from finger_tap.model.excitation import save_coefficients
 from finger_tap.model.parameters import ParameterError, Parameters
 from finger_tap.nodes.common import (
     LATCHED_QOS,
-    POLLED_QOS,
+    MONITOR_QOS,
     FingerTapNode,
     PolledCallbackGroup,
     main_for,
@@ -80,11 +80,11 @@ class Optimizer(FingerTapNode):
         self.live = LiveCost()
         self._order = {"joint_states": StampOrder(), "desired_joint_states": StampOrder()}
         polled = PolledCallbackGroup()
-        self.joint_sub = self.create_subscription(JointState, "joint_states", self._add_joint, POLLED_QOS,
+        self.joint_sub = self.create_subscription(JointState, "joint_states", self._add_joint, MONITOR_QOS,
                                                   callback_group=polled)
         self.desired_sub = self.create_subscription(JointState, "desired_joint_states", self._add_desired,
-                                                    POLLED_QOS, callback_group=polled)
-        self.muscle_sub = self.create_subscription(Float64MultiArray, "muscle_states", self._add_muscle, POLLED_QOS,
+                                                    MONITOR_QOS, callback_group=polled)
+        self.muscle_sub = self.create_subscription(Float64MultiArray, "muscle_states", self._add_muscle, MONITOR_QOS,
                                                    callback_group=polled)
         # wall time: in lockstep, simulated time runs many times faster than anyone reads the cost
         self.create_timer(1.0 / cost_rate, self.publish_cost, clock=Clock(clock_type=ClockType.STEADY_TIME))
