@@ -13,18 +13,18 @@ import tempfile
 import time
 from pathlib import Path
 
-from finger_tap.model import defaults
-from finger_tap.optim import SolveSettings, optimize
+from finger_tap.model import default_plant
+from finger_tap.optim import SolveSettings, default_task, optimize
 from finger_tap.optim.study import StudyPlan, run_cases
 
 
-def _at(frequency: float):
-    return defaults().replace(**{"task.frequency": frequency})
+def solve(frequency: float, settings: SolveSettings | None = None):
+    return optimize(default_plant(), default_task().replace(frequency=frequency), settings=settings)
 
 
 def per_frequency(frequencies=(2.0, 6.0), seeds=(0, 1, 2)) -> None:
     for f in frequencies:
-        runs = [optimize(_at(f), settings=SolveSettings(seed=s)) for s in seeds]
+        runs = [solve(f, SolveSettings(seed=s)) for s in seeds]
         seconds = [r.solve_seconds for r in runs]
         print(f"{f:g} Hz: median {statistics.median(seconds):.1f} s (runs {', '.join(f'{s:.1f}' for s in seconds)}); "
               f"J {', '.join(f'{r.J:.6g}' for r in runs)}; starts {runs[0].starts}; "
@@ -32,24 +32,23 @@ def per_frequency(frequencies=(2.0, 6.0), seeds=(0, 1, 2)) -> None:
 
 
 def sweep() -> None:
-    base = defaults()
-    plan = StudyPlan.make(base)
+    plan = StudyPlan.make(default_task())
     plan = StudyPlan(plan.frequencies, (), (), (), plan.amplitude, plan.small_amplitude_fraction, False,
                      plan.settings)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        doc = run_cases(base, plan, Path(tmp) / "study.json", lambda line: None)
+        results = run_cases(default_plant(), default_task(), plan, Path(tmp) / "study.json", lambda line: None)
         wall = time.perf_counter() - start
-    print(f"sweep {len(doc['sweep'])} frequencies: {wall:.0f} s = {wall / 60:.1f} min wall "
+    print(f"sweep {len(results.cases['sweep'])} frequencies: {wall:.0f} s = {wall / 60:.1f} min wall "
           f"(numba threads: {os.environ.get('NUMBA_NUM_THREADS', 'all cores')})  [target <= 3 min]", flush=True)
 
 
 def quality(frequencies=(2.0, 6.0, 7.0), factor: int = 5) -> None:
     for f in frequencies:
-        base = optimize(_at(f))
+        base = solve(f)
         # 5x every budget knob (CMA-ES evaluations, starts, rounds per start); the larger run
         # contains the default one (same seed), see SolveSettings.scaled
-        big = optimize(_at(f), settings=SolveSettings().scaled(factor))
+        big = solve(f, SolveSettings().scaled(factor))
         gain = (base.J - big.J) / base.J
         print(f"{f:g} Hz: J {base.J:.6g} ({base.solve_seconds:.0f} s) -> {factor}x budget {big.J:.6g} "
               f"({big.solve_seconds:.0f} s): improvement {100 * gain:.2f} %  [target <= 1 %]", flush=True)

@@ -1,6 +1,6 @@
 """Recording and replay: 1 kHz joint_states + muscle_states + muscle_excitation for 60 s, drops, CPU; replay to .rrd.
 
-Part 1 starts the recorder node and the synthetic publisher (``finger_tap.io.synthetic``) as real
+Part 1 starts the recorder node and the synthetic publisher (``test/fixtures/synthetic.py``) as real
 processes on a private DDS domain (localhost only), publishes 60 s of the three 1 kHz topics paced
 by the wall clock, stops the recorder with SIGINT once every message is acknowledged, and counts
 published against written (from the file). Part 2 times ``finger-tap replay --save`` of a 60 s
@@ -23,7 +23,10 @@ from pathlib import Path
 from finger_tap.io.mcap_bag import read_bag
 from finger_tap.io.rerun_views import save_rrd
 from finger_tap.io.runs import run_from_topics
-from finger_tap.io.synthetic import Samples, trajectory, write_bag
+
+FIXTURES = Path(__file__).resolve().parents[1] / "test" / "fixtures"
+sys.path.insert(0, str(FIXTURES.parent))  # the test fixtures' synthetic traffic
+from fixtures.synthetic import Samples, trajectory, write_bag  # noqa: E402
 
 TOPICS = ("joint_states", "muscle_states", "muscle_excitation")
 RATE = 1000.0  #: Hz
@@ -39,7 +42,7 @@ def record(duration: float, workdir: Path) -> None:
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 start_new_session=True)
     try:
-        pub = subprocess.run([sys.executable, "-m", "finger_tap.io.synthetic", "--rate", str(RATE), "--duration",
+        pub = subprocess.run([sys.executable, str(FIXTURES / "synthetic.py"), "--rate", str(RATE), "--duration",
                               str(duration), "--topics", *TOPICS], env=env, capture_output=True, text=True,
                              timeout=duration + 300, check=True)
         report = json.loads(pub.stdout.strip().splitlines()[-1])

@@ -58,18 +58,18 @@ def percentiles(x: np.ndarray) -> str:
 
 def real_time(seconds: float, tmp: str) -> None:
     """joint_states at 1000 Hz, real_time_factor 1: rate, arrival jitter and CPU per node."""
-    observer = Observer(7, "bench_observer")
+    observer = Observer("bench_observer")
     group = ProcessGroup(Path(tmp) / "real_time", ros_environment())
     try:
         start_loop(group, observer, lambda: observer.executor_.spin_once(timeout_sec=0.05), tmp, 1.0)
-        if not observer.spin_until(lambda: len(observer.stamps) > 2000, 180):  # warm: motion started, JIT loaded
+        if not observer.spin_until(lambda: observer.received > 2000, 180):  # warm: motion started, JIT loaded
             raise RuntimeError("no motion within 180 s:\n" + group.log("simulator")[-2000:])
-        n0, cpu0 = len(observer.stamps), {n: cpu_seconds(p.pid) for n, p in group.processes.items()}
+        n0, cpu0 = observer.received, {n: cpu_seconds(p.pid) for n, p in group.processes.items()}
         wall0 = time.monotonic()
         observer.spin_until(lambda: time.monotonic() - wall0 >= seconds, seconds + 60)
         wall = time.monotonic() - wall0
         cpu = {n: (cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in group.processes.items()}
-        n1 = len(observer.stamps)
+        n1 = observer.received
     finally:
         group.stop()
         observer.close()

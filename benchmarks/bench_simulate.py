@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from finger_tap.model import BatchSimulator, defaults, load_coefficients, simulate
+from finger_tap.model import default_plant, load_coefficients
 from finger_tap.model.convergence import format_table, step_refinement
+from finger_tap.optim import BatchSimulator, default_task
 
 DATA = Path(__file__).resolve().parents[1] / "test" / "data"
 
@@ -37,20 +38,22 @@ def _cli_start_seconds(cache_dir: str, out: Path) -> float:
 
 
 def main() -> None:
-    params = defaults()
+    plant = default_plant()
     exc = load_coefficients(DATA / "coefficients_2hz.yaml")
+    task = default_task().matching(exc)
+    start = task.start_state(plant, exc)
 
-    rows = step_refinement(params, exc, steps=(params.simulation.time_step,))
-    print(f"accuracy at 2 Hz, default step {params.simulation.time_step * 1e3:g} ms: "
+    rows = step_refinement(plant, exc, start, task.duration, task.reference(), steps=(plant.simulation.time_step,))
+    print(f"accuracy at 2 Hz, default step {plant.simulation.time_step * 1e3:g} ms: "
           f"max |theta - theta_ref| = {rows[0]['theta_error']:.2e} rad (target 1e-5), "
-          f"|J - J_ref| = {rows[0]['cost_error']:.1e}")
+          f"|J1, J2 - ref| = {rows[0]['cost_error']:.1e}")
 
-    simulate(params, exc)
-    single = _median_seconds(lambda: simulate(params, exc), 200)
+    task.simulate(plant, exc)
+    single = _median_seconds(lambda: task.simulate(plant, exc), 200)
     print(f"simulate(): 3 cycles at 2 Hz (1.5 s simulated), full trajectory: median {single * 1e3:.3f} ms "
           "(target <= 2 ms)")
 
-    batch = BatchSimulator(params)
+    batch = BatchSimulator(plant, task)
     one = exc.linear[None]
     sets = np.repeat(one, 31, axis=0) + np.random.default_rng(0).normal(0, 1e-6, (31, 2, 15))
     batch.costs(one)
@@ -69,7 +72,8 @@ def main() -> None:
     for frequency in (2, 6):
         e = load_coefficients(DATA / f"coefficients_{frequency}hz.yaml")
         print(f"\nstep refinement at {frequency} Hz (reference step 1/64 ms):")
-        print(format_table(step_refinement(params.replace(**{"task.frequency": e.frequency}), e)))
+        t = default_task().matching(e)
+        print(format_table(step_refinement(plant, e, t.start_state(plant, e), t.duration, t.reference())))
 
 
 if __name__ == "__main__":

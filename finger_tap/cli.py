@@ -1,7 +1,7 @@
 """The ``finger-tap`` command: one console script, one subcommand per job.
 
-Each subcommand lives in ``finger_tap.commands.<name>`` and provides
-``register(subparsers)``, which adds its parser and sets ``func``. Bad input
+Each subcommand lives in ``finger_tap.commands.<name>`` and provides ``HELP`` (one line),
+``DESCRIPTION``, ``configure(parser)`` (its arguments) and ``run(args)``. Bad input
 (:class:`~finger_tap.errors.InputError`) exits with status 2 and a one-line message.
 """
 
@@ -26,7 +26,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"finger-tap {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
-        importlib.import_module(f"finger_tap.commands.{name}").register(sub)
+        module = importlib.import_module(f"finger_tap.commands.{name}")
+        command = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION)
+        module.configure(command)
+        command.set_defaults(func=module.run)
     return parser
 
 

@@ -5,17 +5,18 @@ import math
 import numpy as np
 import pytest
 
-from finger_tap.model import Excitation, defaults, initial_state, load_coefficients, simulate
+from finger_tap.model import Excitation, default_plant, load_coefficients, simulate, static_start
 from finger_tap.model import layout as L
 from finger_tap.model.dynamics import derivatives, rk4_step
 from finger_tap.model.muscle import musculotendon_length, tendon_force
+from finger_tap.optim import default_task
 
-P = defaults()
+P = default_plant()
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 
 
 def _without_muscles():
-    p = P.packed()
+    p = P.packed.copy()
     p[L.FLEXOR + L.F_MAX] = 0.0
     p[L.EXTENSOR + L.F_MAX] = 0.0
     return p
@@ -31,7 +32,7 @@ def test_gravity_only_acceleration(theta):
 
 
 def test_muscle_torque_enters_with_moment_arms():
-    p = P.packed()
+    p = P.packed
     theta, lf, le = 0.1, 0.17, 0.172
     d = derivatives(theta, 0.0, 0.5, 0.5, lf, le, 0.5, 0.5, p)
     ft = [
@@ -60,19 +61,19 @@ def test_pendulum_without_muscles_conserves_energy():
 def test_initial_state_is_static_equilibrium():
     exc = load_coefficients(DATA / "coefficients_2hz.yaml")
     u0 = exc.evaluate(0.0)[0]
-    x0 = initial_state(P, u0)
+    x0 = default_task().matching(exc).start_state(P, exc).array
     assert x0[0] == 0.0
     assert x0[1] == pytest.approx(2 * math.pi * 2.0 * 0.31)
     assert x0[2:4] == pytest.approx(np.clip(u0, 0.01, 1.0))
-    d = derivatives(*x0, *u0, P.packed())
+    d = derivatives(*x0, *u0, P.packed)
     assert abs(d[4]) < 1e-9 and abs(d[5]) < 1e-9  # fibre velocities vanish
 
 
 def test_stiffness_estimate_matches_jacobian_spectral_radius():
     # A state far from tapping (both muscles idle, finger flexed by gravity) is stiff.
     exc = Excitation(2.0, np.zeros(15), np.zeros(15))
-    tr = simulate(P, exc, t_end=0.3, dt_out=1e-3)
-    p = P.packed()
+    tr = simulate(P, exc, static_start(P, 0.0, 0.0, exc.evaluate(0.0)[0]), 0.3, dt_out=1e-3)
+    p = P.packed
     ratios = []
     for i in range(0, tr.t.size, 10):
         x = np.array([tr.theta[i], tr.omega[i], *tr.activation[i], *tr.fiber_length[i]])
@@ -97,7 +98,8 @@ def test_stiff_states_are_substepped_not_diverging():
     flexor = np.zeros(15)
     flexor[0] = 2.0
     exc = Excitation(2.0, flexor, np.zeros(15))
-    coarse = simulate(P, exc, t_end=0.3, dt_out=1e-3)
-    fine = simulate(P.replace(**{"simulation.time_step": 2.5e-5}), exc, t_end=0.3, dt_out=1e-3)
+    start = static_start(P, 0.0, 2 * math.pi * 2.0 * 0.31, exc.evaluate(0.0)[0])
+    coarse = simulate(P, exc, start, 0.3, dt_out=1e-3)
+    fine = simulate(P.replace(**{"simulation.time_step": 2.5e-5}), exc, start, 0.3, dt_out=1e-3)
     assert np.all(np.isfinite(coarse.theta))
     assert np.abs(coarse.theta - fine.theta).max() < 1e-4

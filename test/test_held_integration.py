@@ -6,19 +6,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults, initial_state, load_coefficients, simulate
+from finger_tap.model import default_plant, load_coefficients, static_start
 from finger_tap.model.dynamics import rk4_step
 from finger_tap.model.simulation import integrate_held
+from finger_tap.optim import default_task
 
 DATA = Path(__file__).parent / "data"
-STEP = defaults().simulation.time_step
+PLANT = default_plant()
+STEP = PLANT.simulation.time_step
 
 
 def test_held_commands_follow_the_scalar_rk4_step():
-    params = defaults()
-    p = params.packed()
+    p = PLANT.packed
     u = np.random.default_rng(3).uniform(0.0, 1.0, (40, 2))
-    x0 = initial_state(params, u[0])
+    x0 = static_start(PLANT, 0.0, 2.0, u[0]).array
     states = integrate_held(p, x0, u, 2, STEP)
     x = tuple(x0)
     for i, (u_f, u_e) in enumerate(u):
@@ -30,15 +31,15 @@ def test_held_commands_follow_the_scalar_rk4_step():
 def test_midpoint_samples_held_converge_to_the_continuous_excitation():
     """Commands sampled at the middle of their hold interval: theta converges at least at first order."""
     exc = load_coefficients(DATA / "coefficients_6hz.yaml")
-    params = defaults().replace(**{"task.frequency": exc.frequency})
-    reference = simulate(params, exc, t_end=0.5)  # RK4 at STEP with the series at every stage time
-    x0 = initial_state(params, exc.evaluate(np.zeros(1))[0])
+    task = default_task().matching(exc)
+    reference = task.simulate(PLANT, exc, t_end=0.5)  # RK4 at STEP with the series at every stage time
+    x0 = task.start_state(PLANT, exc).array
     errors = []
     for substeps in (4, 2, 1):
         interval = substeps * STEP
         n = round(0.5 / interval)
         commands = exc.evaluate((np.arange(n) + 0.5) * interval)
-        theta = integrate_held(params.packed(), x0, commands, substeps, STEP)[:, 0]
+        theta = integrate_held(PLANT.packed, x0, commands, substeps, STEP)[:, 0]
         errors.append(np.max(np.abs(theta - reference.theta[substeps::substeps])))
     assert errors[-1] < 2e-3  # rad, at 0.5 ms holds
     assert errors[0] > errors[1] > errors[2] and errors[0] / errors[2] > 4.0, errors  # measured 7.3e-4, 4.7e-4, 1.2e-4
@@ -46,4 +47,4 @@ def test_midpoint_samples_held_converge_to_the_continuous_excitation():
 
 def test_commands_must_be_pairs():
     with pytest.raises(ValueError):
-        integrate_held(defaults().packed(), np.zeros(6), np.zeros(3), 1, STEP)
+        integrate_held(PLANT.packed, np.zeros(6), np.zeros(3), 1, STEP)

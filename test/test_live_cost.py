@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
-from finger_tap.ros.live_cost import LiveCost, StreamHistory
+from finger_tap.loop.live_cost import LiveCost, StreamHistory
+from finger_tap.optim import default_task
 
-PARAMS = defaults().replace(**{"task.frequency": 5.0})
-A = PARAMS.task.amplitude
+TASK = default_task().replace(frequency=5.0)
+A = TASK.amplitude
 NS = 1_000_000_000
 
 
@@ -17,7 +17,7 @@ def _feed(cost: LiveCost, t: np.ndarray, offset: np.ndarray, effort: np.ndarray)
         stamp = round(ti * NS)
         cost.joint.append(stamp, th + off)
         cost.desired.append(stamp, th)
-        cost.effort.append(e)
+        cost.activation_square.append(e)
 
 
 def test_history_keeps_the_newest_rows_in_order():
@@ -32,7 +32,7 @@ def test_cost_is_none_until_the_window_is_covered():
     cost = LiveCost()
     t = np.arange(0, 0.5, 1e-3)  # 2.5 cycles at 5 Hz: the 3-cycle window is not covered yet
     _feed(cost, t, np.zeros(t.size), np.full(t.size, 0.1))
-    assert cost.cost(PARAMS, 3) is None
+    assert cost.cost(TASK, 3) is None
 
 
 def test_cost_covers_only_the_last_cycles():
@@ -43,9 +43,9 @@ def test_cost_covers_only_the_last_cycles():
     offset = np.where(late, 0.01, 0.2)
     effort = np.where(late, 0.05, 0.9)
     _feed(cost, t, offset, effort)
-    j1, j2, j = cost.cost(PARAMS, 3)
+    j1, j2, j = cost.cost(TASK, 3)
     assert j1 == pytest.approx(0.05) and j2 == pytest.approx((0.01 / A) ** 2)
-    mu = PARAMS.task.effort_weight
+    mu = TASK.effort_weight
     assert j == pytest.approx(mu * j1 + (1 - mu) * j2)
 
 
@@ -54,8 +54,8 @@ def test_theta_is_interpolated_at_the_desired_stamps():
     cost = LiveCost()
     for k in range(2000):
         cost.joint.append(k * 1_000_000, 1e-3 * k)  # theta = t (rad per s)
-        cost.effort.append(0.0)
+        cost.activation_square.append(0.0)
     for k in range(199):
         stamp = k * 10_000_000 + 500_000
         cost.desired.append(stamp, stamp * 1e-9 - A * 0.1)  # theta - theta_d = 0.1 A everywhere
-    assert cost.cost(PARAMS, 3)[1] == pytest.approx(0.01)
+    assert cost.cost(TASK, 3)[1] == pytest.approx(0.01)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from fixtures.synthetic import Samples, trajectory, write_bag
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
@@ -12,15 +13,14 @@ from sensor_msgs.msg import JointState
 
 from finger_tap.errors import InputError
 from finger_tap.io.mcap_bag import BagWriter, QosOffer, TopicMessages, field_value, message_definition, read_bag
-from finger_tap.io.synthetic import Samples, trajectory, write_bag
 
 DELIMITER = "=" * 80
 
 
 @pytest.fixture(scope="module")
 def samples() -> Samples:
-    traj, params = trajectory(rate=1000.0, duration=0.5)
-    return Samples(traj, params)
+    traj, task = trajectory(rate=1000.0, duration=0.5)
+    return Samples(traj, task)
 
 
 @pytest.fixture(scope="module")

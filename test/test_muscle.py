@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
+from finger_tap.model import default_plant
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import (
     activation_rate,
@@ -16,7 +16,7 @@ from finger_tap.model.muscle import (
     tendon_force,
 )
 
-P = defaults()
+P = default_plant()
 EPS0 = P.muscle.tendon_strain_at_max_force
 EPS_TOE = P.tendon_toe_strain
 K_LIN = P.tendon_linear_stiffness
@@ -141,7 +141,7 @@ def test_activation_time_constants_at_the_limits():
 
 
 def test_static_fiber_length_solves_equilibrium():
-    p = P.packed()
+    p = P.packed
     for a in (0.01, 0.2, 1.0):
         for l_mt in (0.32, 0.328, 0.336):
             lce = static_fiber_length(a, l_mt, p, L.FLEXOR)

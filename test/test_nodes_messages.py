@@ -9,7 +9,9 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from finger_tap.model import load_coefficients
+from finger_tap.loop.playback import Playback
+from finger_tap.loop.stepper import Command
+from finger_tap.model import State, load_coefficients
 from finger_tap.ros.messages import (
     ExcitationStream,
     MessageError,
@@ -22,9 +24,11 @@ from finger_tap.ros.messages import (
     decode_excitation,
     decode_joint_state,
     decode_muscle_states,
+    decode_schedule,
     excitation_message,
     joint_state_message,
     muscle_states_message,
+    schedule_message,
     set_stamp,
 )
 
@@ -74,16 +78,36 @@ def test_muscle_states_and_cost_round_trip():
     assert decode_cost(cost_message(1.0, 2.0, 3.0)) == (1.0, 2.0, 3.0)
 
 
-def test_coefficients_round_trip_carries_frequency_and_amplitude():
+def test_coefficients_round_trip_carries_frequency_amplitude_and_the_start_state():
     exc = load_coefficients(COEFFICIENTS)
-    msg = coefficients_message(exc, 0.31)
+    msg = coefficients_message(exc)
     assert msg.layout.data_offset == 2 and len(msg.data) == 32
-    back = decode_coefficients(msg, 7)
-    assert back.frequency == exc.frequency and back.amplitude == 0.31
+    back, start = decode_coefficients(msg, 7)
+    assert back.frequency == exc.frequency and back.amplitude == 0.31 and start is None
     np.testing.assert_array_equal(back.extensor, exc.extensor)
+    state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
+    with_start = coefficients_message(exc, state)
+    assert with_start.layout.data_offset == 8
+    back, start = decode_coefficients(with_start, 7)
+    np.testing.assert_array_equal(start.array, state.array)
     msg.data[2] = 5.0  # A0 = 5: u far above 1
     with pytest.raises(MessageError, match=r"\[0, 1\]"):
         decode_coefficients(msg, 7)
+
+
+def test_schedule_round_trip():
+    exc = load_coefficients(COEFFICIENTS)
+    playback = Playback(exc, 1_700_000_000_123_456_789, 1_700_000_000_000_000_000, 1_000_000, 4321,
+                        State.of(0.0, 11.7, (0.05, 0.2), (0.17, 0.18)))
+    back = decode_schedule(schedule_message(playback), "/excitation_generator")
+    assert (back.set_origin_ns, back.grid_origin_ns, back.sample_period_ns, back.first_sequence) == (
+        playback.set_origin_ns, playback.grid_origin_ns, 1_000_000, 4321)
+    assert back.source == "/excitation_generator" and back.excitation.frequency == 6.0
+    np.testing.assert_array_equal(back.start.array, playback.start.array)
+    bad = schedule_message(playback)
+    bad.data[3] = 0.5  # a fractional sequence number
+    with pytest.raises(MessageError, match="whole"):
+        decode_schedule(bad)
 
 
 def test_joint_state_stamps_and_order():
@@ -114,8 +138,13 @@ def test_excitation_stream_bytes_are_the_messages_rclpy_serializes():
     u = np.random.default_rng(0).uniform(0.0, 1.0, (50, 2))
     raw = stream.encode(u)
     assert all(r == serialize_message(_excitation(a, b)) for r, (a, b) in zip(raw, u, strict=True))
-    decoded, errors = stream.decode(raw)
-    assert errors == [] and np.array_equal(decoded, u)
+    decoded, errors = stream.decode([(r, _info(k + 1)) for k, r in enumerate(raw)], lambda info: "/generator")
+    assert errors == [] and np.array_equal([c.u for c in decoded], u)
+    assert decoded[3] == Command("/generator", 4, tuple(u[3]))
+
+
+def _info(sequence: int) -> dict:
+    return {"publication_sequence_number": sequence, "publisher_gid": {"data": b"g"}}
 
 
 def _excitation(u_f: float, u_e: float, layout: bool = True) -> Float64MultiArray:
@@ -131,8 +160,11 @@ def test_excitation_stream_keeps_order_accepts_hand_typed_and_rejects_with_reaso
            serialize_message(_excitation(1.5, 0.2)),
            serialize_message(_excitation(math.nan, 0.2)),
            b"\x00\x01\x00\x00garbage",
-           serialize_message(_excitation(0.5, 0.6))]
-    decoded, errors = stream.decode(raw)
-    np.testing.assert_array_equal(decoded, [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
-    assert [type(e) for e in errors] == [MessageError] * 3
-    assert "outside [0, 1]" in str(errors[0]) and "non-finite" in str(errors[1]) and "undecodable" in str(errors[2])
+           serialize_message(_excitation(0.5, 0.6)),
+           serialize_message(Float64MultiArray(data=[0.5] * 2000))]
+    decoded, errors = stream.decode([(r, _info(k + 1)) for k, r in enumerate(raw)], lambda info: "/g")
+    np.testing.assert_array_equal([c.u for c in decoded], [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
+    assert [c.sequence for c in decoded] == [1, 2, 6]
+    assert [type(e) for e in errors] == [MessageError] * 4
+    assert "outside [0, 1]" in str(errors[0]) and "outside" in str(errors[1]) and "undecodable" in str(errors[2])
+    assert "bytes, far more" in str(errors[3])

@@ -14,16 +14,15 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from finger_tap import contract
 from finger_tap.commands.bringup import node_processes
 from finger_tap.model import load_coefficients
-from finger_tap.nodes.common import STREAM_QOS
-from finger_tap.ros.messages import stamp_ns
 from finger_tap.ros.observer import Observer
 from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.qos import offered
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -41,7 +40,7 @@ def loop(monkeypatch, tmp_path):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
     rclpy.init()
-    observer = Observer(7)
+    observer = Observer()
     try:
         yield group, observer
     finally:
@@ -91,7 +90,7 @@ def test_bad_messages_are_counted_and_do_not_stop_the_simulator(loop, tmp_path):
     start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS)
     wait_motion(observer, group, 0.3)
     node = Node("bad_publisher")
-    pub = node.create_publisher(Float64MultiArray, "muscle_excitation", STREAM_QOS)
+    pub = node.create_publisher(Float64MultiArray, "muscle_excitation", offered(contract.MUSCLE_EXCITATION))
     assert observer.spin_until(lambda: pub.get_subscription_count() >= 1, 60)
     for data in ([0.1], [math.nan, 0.1], [0.1, 1.5], [-0.2, 0.1], [0.1, 0.2, 0.3]):
         msg = Float64MultiArray()
@@ -104,6 +103,7 @@ def test_bad_messages_are_counted_and_do_not_stop_the_simulator(loop, tmp_path):
     assert "rejected 5 messages (muscle_excitation: 5)" in group.log("simulator")
     stamps = np.diff(observer.stamps)
     assert np.all(stamps == 1_000_000), "joint_states every 1 ms throughout"
+    assert "0 lost in transport" in group.log("simulator")
 
 
 def _frequency(t: np.ndarray, theta: np.ndarray) -> float:
@@ -125,17 +125,19 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
     future = client.set_parameters([Parameter("frequency", value=5.0)])  # = ros2 param set /optimizer frequency 5.0
     assert observer.spin_until(future.done, 60)
     assert future.result().results[0].successful
-    assert observer.spin_until(lambda: any(e.frequency == 5.0 for _, e in observer.coefficients), 600), \
-        "no 5 Hz coefficients on excitation_coefficients"
-    switch = next(n for n, e in observer.coefficients if e.frequency == 5.0)
+    assert observer.spin_until(lambda: any(p.excitation.frequency == 5.0 for _, p in observer.schedule), 600), \
+        "the generator did not switch to a 5 Hz set"
+    switch = next(p.set_origin_ns for _, p in observer.schedule if p.excitation.frequency == 5.0)
     wait_motion(observer, group, 2.5)
-    t = (np.array(observer.stamps) - observer.stamps[0]) * 1e-9
-    theta = np.array(observer.theta)
+    t = (observer.stamps - observer.stamps[0]) * 1e-9
+    theta = observer.theta
+    switch = int(np.searchsorted(observer.stamps, switch))
     # the first second: open loop, the 3-cycle optimum drifts over the tens of seconds a solve takes
     before = _frequency(t[:1000], theta[:1000])
     after = _frequency(t[switch + 500:], theta[switch + 500:])  # from the next period boundary on
     assert abs(before - 6.0) < 0.2 and abs(after - 5.0) < 0.2, (before, after)
     assert load_coefficients(tmp_path / "coefficients.yaml").frequency == 5.0
+    assert any(p.excitation.frequency == 6.0 for _, p in observer.schedule)  # the set the motion started with
     # the live cost, from the streams the optimizer takes on its own timer (open loop drifts: J2 is not small)
     assert observer.spin_until(lambda: observer.cost is not None, 30), "no tracking_cost"
     j1, j2, j = observer.cost
@@ -157,14 +159,14 @@ def test_invalid_parameter_is_one_error_line_and_status_2(override, named):
 def test_desired_joint_states_come_at_the_publish_rate(loop, tmp_path):
     """The bring-up's generator sends the reference at the simulator's publish_rate (100 Hz here)."""
     group, observer = loop
-    desired: list[int] = []
-    observer.create_subscription(JointState, "desired_joint_states", lambda m: desired.append(stamp_ns(m)),
-                                 STREAM_QOS)
     start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS, publish_rate=100.0)
-    enough = lambda: (len(desired) >= 30 and len(observer.stamps) >= 30) or bool(group.exited())  # noqa: E731
-    assert observer.spin_until(enough, 180), (len(desired), len(observer.stamps))
+    enough = lambda: (observer.desired[0].size >= 30 and observer.stamps.size >= 30) or bool(group.exited())  # noqa: E731
+    assert observer.spin_until(enough, 180), (observer.desired[0].size, observer.stamps.size)
+    desired = observer.desired[0]
     assert set(np.diff(desired).tolist()) == {10_000_000}, np.diff(desired)
-    assert set(np.diff(observer.stamps).tolist()) == {10_000_000}
+    assert set(np.diff(observer.stamps[1:]).tolist()) == {10_000_000}  # after the start sample, on the same grid
+    both = observer.stamps[(observer.stamps >= desired[0]) & (observer.stamps <= desired[-1])]
+    assert both.size >= 20 and set(both) <= set(desired)  # the same stamps: one time line
     assert all(status == 0 for status in group.stop(signal.SIGINT).values())
 
 
@@ -177,7 +179,11 @@ def test_reset_restarts_from_the_initial_state(loop, tmp_path):
     future = client.call_async(Trigger.Request())
     assert observer.spin_until(future.done, 60) and future.result().success, future.result()
     wait_motion(observer, group, 0.2)
-    assert observer.theta[1:].count(0.0) >= 1, "a joint_states with the initial theta = 0 after the reset"
+    restarted = lambda: group.log("simulator").count("motion starts") == 2 and observer.simulated > 1.5  # noqa: E731
+    assert observer.spin_until(restarted, 60)
+    starts = observer.stamps[observer.theta == 0.0]
+    assert starts.size >= 2, "a joint_states with the initial theta = 0 after the reset"
+    assert all(observer.schedule[0][1].on_boundary(int(s)) for s in starts)  # each a start, at a period boundary
 
 
 def test_newer_request_supersedes_a_running_solve(loop, tmp_path):
@@ -189,7 +195,7 @@ def test_newer_request_supersedes_a_running_solve(loop, tmp_path):
     for frequency in (5.0, 4.0):
         future = client.set_parameters([Parameter("frequency", value=frequency)])
         assert observer.spin_until(future.done, 60) and future.result().results[0].successful
-    assert observer.spin_until(lambda: bool(observer.coefficients), 600)
-    # sets are published in request order, so a 5 Hz one that escaped the cancel would have come first
-    assert [e.frequency for _, e in observer.coefficients] == [4.0]
+    assert observer.spin_until(lambda: len(observer.schedule) > 1, 600)
+    # sets are played in request order, so a 5 Hz one that escaped the cancel would have come first
+    assert [p.excitation.frequency for _, p in observer.schedule] == [6.0, 4.0]
     assert "solve for 5 Hz superseded" in group.log("optimizer")

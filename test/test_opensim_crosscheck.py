@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
+from finger_tap.model import default_plant
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate, contraction, static_fiber_length
 
@@ -24,7 +24,7 @@ os.environ.update(_ENVIRONMENT)
 osim.Logger.removeFileSink()  # no opensim.log in the working directory
 osim.Logger.setLevelString("Warn")
 
-P = defaults()
+P = default_plant()
 
 
 def _opensim_muscle(base: int, path, excitation, a0: float, prescribed: bool = True):
@@ -82,7 +82,7 @@ class Sine:
 
 
 def _ours(base, path, excitation, a0, l0, t_end, h=1e-5, every=1000):
-    p = P.packed()
+    p = P.packed
     s = P.muscle
 
     def rate(t, a, lce):
@@ -132,7 +132,7 @@ def test_fiber_and_activation_dynamics_match_opensim(base, path, excitation):
                     muscle.getFiberVelocity(state)))
     ref = np.array(ref)
     ours = _ours(base, path, excitation, a0, l0, 0.4)
-    f_max = P.packed()[base + L.F_MAX]
+    f_max = P.packed[base + L.F_MAX]
     assert np.abs(ours[:, 0] - ref[:, 0]).max() < 1e-8  # both integrate to about 1e-10
     assert np.abs(ours[:, 1] - ref[:, 1]).max() < 1e-7  # m (0.1 um of a 0.18 m fibre)
     assert np.abs(ours[:, 2] - ref[:, 2]).max() < 1e-5 * f_max  # N: 0.1 um of a stiff tendon
@@ -145,5 +145,5 @@ def test_static_equilibrium_matches_opensim(a):
     path = Sine(0.331, 0.0, 1.0)
     model, muscle, state = _opensim_muscle(L.FLEXOR, path, Sine(a, 0.0, 1.0), a, prescribed=False)
     model.equilibrateMuscles(state)  # the slider is at rest: v_mt = 0, so the fibre is static
-    assert static_fiber_length(a, path(0.0), P.packed(), L.FLEXOR) == pytest.approx(
+    assert static_fiber_length(a, path(0.0), P.packed, L.FLEXOR) == pytest.approx(
         muscle.getFiberLength(state), abs=1e-9)

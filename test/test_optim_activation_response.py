@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
+from finger_tap.model import default_plant
 from finger_tap.optim.activation_response import response
 
 FREQUENCIES = np.arange(0.5, 10.01, 0.25)
@@ -11,7 +11,7 @@ FREQUENCIES = np.arange(0.5, 10.01, 0.25)
 
 @pytest.fixture(scope="module")
 def full_range():
-    return response(defaults(), 0.5, 0.5, FREQUENCIES)
+    return response(default_plant(), 0.5, 0.5, FREQUENCIES)
 
 
 def test_full_range_sine_has_the_papers_bandwidth_and_6hz_attenuation(full_range):
@@ -29,11 +29,11 @@ def test_low_pass_shape(full_range):
 
 def test_response_depends_on_the_operating_point():
     """The law is nonlinear (tau grows with a on the way up, shrinks on the way down)."""
-    low = response(defaults(), 0.3, 0.2, FREQUENCIES)
-    high = response(defaults(), 0.7, 0.2, FREQUENCIES)
+    low = response(default_plant(), 0.3, 0.2, FREQUENCIES)
+    high = response(default_plant(), 0.7, 0.2, FREQUENCIES)
     assert high.bandwidth_3db_hz > low.bandwidth_3db_hz + 0.5
 
 
 def test_slower_deactivation_narrows_the_bandwidth(full_range):
-    slow = defaults().replace(**{"muscle.deactivation_time_constant": 0.1})
+    slow = default_plant().replace(**{"muscle.deactivation_time_constant": 0.1})
     assert response(slow, 0.5, 0.5, FREQUENCIES).bandwidth_3db_hz < full_range.bandwidth_3db_hz - 1.0

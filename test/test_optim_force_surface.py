@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
+from finger_tap.model import default_plant
 from finger_tap.model.muscle import active_force_length, fiber_velocity
 from finger_tap.optim.force_surface import force_surface
 
 
 def test_isometric_maximal_and_lengthening_points():
-    s = force_surface(defaults(), lengths=np.array([1.0]), velocities=np.array([-1.0, 0.0, 0.05, 1.0]))
+    s = force_surface(default_plant(), lengths=np.array([1.0]), velocities=np.array([-1.0, 0.0, 0.05, 1.0]))
     assert s.active[0, 0] == pytest.approx(0.0, abs=1e-9)  # v = -v_max: no force
     assert s.active[1, 0] == pytest.approx(1.0, abs=1e-9)  # isometric at optimal length
     assert 1.0 < s.active[2, 0] < 0.95 * 1.4  # slow lengthening: inside the band of the Thelen curve
@@ -17,7 +17,7 @@ def test_isometric_maximal_and_lengthening_points():
 
 
 def test_surface_points_satisfy_the_models_velocity_law():
-    p = defaults()
+    p = default_plant()
     s = force_surface(p)
     m = p.muscle
     for j in (5, 20, 30):

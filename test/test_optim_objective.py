@@ -5,8 +5,8 @@ import threading
 import numpy as np
 import pytest
 
-from finger_tap.model import Excitation, defaults
-from finger_tap.optim import Cancelled, optimize
+from finger_tap.model import Excitation, default_plant
+from finger_tap.optim import Cancelled, default_task, optimize
 from finger_tap.optim.global_search import shaped
 from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.objective import Objective
@@ -20,12 +20,12 @@ def problem():
     Where u < a_min the clamp makes J piecewise (a kink when u crosses a_min), and no
     finite difference is a derivative there; above it J is smooth and they must agree.
     """
-    params = defaults().replace(**{"task.frequency": 6.0})
-    objective = Objective(params)
-    linear = feedforward_guess(params).linear
+    plant, task = default_plant(), default_task().replace(frequency=6.0)
+    objective = Objective(plant, task)
+    linear = feedforward_guess(plant, task).linear
     x = shaped(linear, np.array([0.1, 0.8, 0.0, 0.1, 0.8, 0.0]))[0].ravel()
     u = Excitation.from_linear(6.0, x.reshape(2, -1)).bounds()
-    assert u[:, 0].min() > 2 * params.muscle.minimum_activation and u[:, 1].max() < 1.0
+    assert u[:, 0].min() > 2 * plant.muscle.minimum_activation and u[:, 1].max() < 1.0
     return objective, x
 
 
@@ -35,7 +35,7 @@ def test_residuals_sum_of_squares_is_the_simulators_cost(problem):
     J1, J2, J = objective.terms(x)
     assert r.size == 3 * (objective.simulator.grid.n_steps + 1)
     assert float(r @ r) == pytest.approx(float(J[0]), rel=1e-12)
-    mu = objective.params.task.effort_weight
+    mu = objective.task.effort_weight
     assert float(J[0]) == pytest.approx(mu * J1[0] + (1 - mu) * J2[0], rel=1e-14)
 
 
@@ -65,7 +65,7 @@ def test_scaling_is_an_exact_change_of_variables(problem):
 
 
 def test_shape_family_identity_and_delay():
-    linear = feedforward_guess(defaults()).linear
+    linear = feedforward_guess(default_plant(), default_task()).linear
     same = shaped(linear, np.array([0.0, 1.0, 0.0, 0.0, 1.0, 0.0]))[0]
     np.testing.assert_allclose(same, linear, atol=1e-15)
     from finger_tap.model.excitation import fourier_basis
@@ -81,4 +81,4 @@ def test_cancel_raises_cancelled():
     cancel = threading.Event()
     cancel.set()
     with pytest.raises(Cancelled):
-        optimize(defaults().replace(**{"task.frequency": 4.0}), cancel=cancel)
+        optimize(default_plant(), default_task().replace(frequency=4.0), cancel=cancel)

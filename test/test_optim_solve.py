@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults, simulate
-from finger_tap.optim import Solution, SolveSettings, optimize
+from finger_tap.model import default_plant
+from finger_tap.optim import Solution, SolveSettings, default_task, optimize
 from finger_tap.optim.case_metrics import case_record
 from finger_tap.optim.guess import feedforward_guess
 
@@ -15,22 +15,23 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def two_hz():
-    params = defaults().replace(**{"task.frequency": 2.0})
+    plant, task = default_plant(), default_task().replace(frequency=2.0)
     lines: list[str] = []
-    return params, optimize(params, progress=lines.append), lines
+    return (plant, task), optimize(plant, task, progress=lines.append), lines
 
 
 def test_2hz_tracks_within_half_a_degree_with_the_extensor_doing_the_work(two_hz):
-    params, solution, _ = two_hz
-    record = case_record(params, solution, mass_scale=1.0, specific_tension=50.0)
-    assert record["rms_error_deg"] < 0.5
-    trajectory = simulate(params, solution.excitation)
+    (plant, task), solution, _ = two_hz
+    record = case_record(plant, task, solution, mass_scale=1.0, specific_tension=50.0)
+    assert record.rms_error_deg < 0.5
+    trajectory = task.simulate(plant, solution.excitation)
     rms = math.degrees(float(np.sqrt(np.mean((trajectory.theta - trajectory.theta_desired) ** 2))))
     assert rms < 0.5
     # gravity flexes the finger: the extensor holds and moves it, the flexor is nearly silent
-    assert record["mean_a_extensor"] > 3.0 * record["mean_a_flexor"]
-    assert record["max_u_flexor"] < 0.05 < record["max_u_extensor"]
-    assert solution.J < simulate(params, feedforward_guess(params)).cost
+    assert record.mean_a_extensor > 3.0 * record.mean_a_flexor
+    assert record.max_u_flexor < 0.05 < record.max_u_extensor
+    guess = task.simulate(plant, feedforward_guess(plant, task))
+    assert solution.J < task.cost(guess.effort, guess.tracking)
 
 
 def test_excitations_respect_the_bound_on_a_fine_grid(two_hz):
@@ -41,11 +42,12 @@ def test_excitations_respect_the_bound_on_a_fine_grid(two_hz):
 
 
 def test_solution_contract(two_hz):
-    params, solution, lines = two_hz
+    (plant, task), solution, lines = two_hz
     assert isinstance(solution, Solution)
     e = solution.excitation
-    assert e.frequency == 2.0 and e.amplitude == params.task.amplitude and e.flexor.size == 15
-    assert solution.J == pytest.approx(simulate(params, e).cost, rel=1e-9)
+    assert e.frequency == 2.0 and e.amplitude == task.amplitude and e.flexor.size == 15
+    run = task.simulate(plant, e)
+    assert solution.J == pytest.approx(task.cost(run.effort, run.tracking), rel=1e-9)
     assert solution.J == pytest.approx(0.1 * solution.J1 + 0.9 * solution.J2, rel=1e-12)
     assert solution.starts == len(solution.start_costs) >= 2
     assert solution.J_spread == pytest.approx(max(solution.start_costs) - min(solution.start_costs))
@@ -56,21 +58,21 @@ def test_solution_contract(two_hz):
 
 
 def test_same_seed_same_optimum_and_continuation_is_used():
-    params = defaults().replace(**{"task.frequency": 4.0})
-    first = optimize(params, settings=SolveSettings.quick())
-    again = optimize(params, settings=SolveSettings.quick())
+    problem = default_plant(), default_task().replace(frequency=4.0)
+    first = optimize(*problem, settings=SolveSettings.quick())
+    again = optimize(*problem, settings=SolveSettings.quick())
     assert again.J == first.J
     np.testing.assert_array_equal(again.excitation.extensor, first.excitation.extensor)
-    continued = optimize(params, settings=SolveSettings.quick(), initial=first.excitation)
+    continued = optimize(*problem, settings=SolveSettings.quick(), initial=first.excitation)
     assert continued.J <= first.J * (1 + 1e-9)  # the continuation is a start: never worse
 
 
 def test_a_larger_budget_contains_the_default_run_and_never_ends_higher():
     """scaled(k) repeats this run's CMA-ES generations, starts and schedule first, then searches more."""
-    params = defaults().replace(**{"task.frequency": 4.0})
+    problem = default_plant(), default_task().replace(frequency=4.0)
     small = SolveSettings(starts=2, global_evaluations=60, sqp_iterations=8, sqp_rounds=2)
-    base = optimize(params, settings=small)
-    big = optimize(params, settings=small.scaled(2))
+    base = optimize(*problem, settings=small)
+    big = optimize(*problem, settings=small.scaled(2))
     assert big.starts == 2 * base.starts
     # the base run's starts come first and continue its path: each ends no higher than it did there
     for here, there in zip(big.start_costs, base.start_costs, strict=False):

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.synthetic import trajectory
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from finger_tap.io.mcap_bag import read_bag
-from finger_tap.io.synthetic import trajectory
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -58,7 +58,8 @@ def recorder(output: Path, *params: str) -> list[str]:
 
 
 def publisher(duration: float, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "finger_tap.io.synthetic", "--rate", "1000", "--duration", str(duration), *extra]
+    return [sys.executable, str(Path(__file__).parent / "fixtures" / "synthetic.py"), "--rate", "1000", "--duration",
+            str(duration), *extra]
 
 
 def published(proc: subprocess.Popen) -> dict[str, int]:

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.synthetic import Samples, trajectory, write_bag
 from test_recorder import process, published, publisher, recorder, ros_environment, stop
 
 from finger_tap.io.mcap_bag import read_bag
-from finger_tap.io.rerun_views import PLOTS, LiveStream, recording, save_rrds
-from finger_tap.io.runs import run_from_topics, running_cost, runs_from_study
-from finger_tap.io.synthetic import Samples, trajectory, write_bag
-from finger_tap.model import load_coefficients, load_parameters, simulate
+from finger_tap.io.rerun_views import PLOTS, LiveStream, recording
+from finger_tap.io.runs import run_from_topics, running_cost
+from finger_tap.model import default_plant, load_coefficients
+from finger_tap.optim import default_task
 
 ROOT = Path(__file__).resolve().parents[1]
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -38,9 +39,9 @@ def rerun_home(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def bag_path(tmp_path_factory) -> Path:
-    traj, params = trajectory(rate=1000.0, duration=2.0)
+    traj, task = trajectory(rate=1000.0, duration=2.0)
     path = tmp_path_factory.mktemp("bag") / "run.mcap"
-    write_bag(path, Samples(traj, params), chunk_size=64 * 1024)
+    write_bag(path, Samples(traj, task), chunk_size=64 * 1024)
     return path
 
 
@@ -70,11 +71,11 @@ def finger_tap(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_running_cost_ends_at_the_trajectory_cost():
-    params = load_parameters(None)
     excitation = load_coefficients(ROOT / "config" / "example_coefficients.yaml")
-    params = params.replace(**{"task.frequency": excitation.frequency})
-    traj = simulate(params, excitation)
-    np.testing.assert_allclose(running_cost(traj, params)[-1], [traj.effort, traj.tracking, traj.cost], rtol=1e-12)
+    task = default_task().matching(excitation)
+    traj = task.simulate(default_plant(), excitation)
+    np.testing.assert_allclose(running_cost(traj, task)[-1],
+                               [traj.effort, traj.tracking, task.cost(traj.effort, traj.tracking)], rtol=1e-12)
 
 
 def test_replay_save_verifies_and_holds_every_sample(bag_path, tmp_path):
@@ -302,23 +303,30 @@ def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
 
 def test_study_views_one_recording_per_case(tmp_path):
     """``study --rrd``: every case of a study document re-simulated, one recording each, in one file."""
+    import dataclasses
+
+    from test_optim_criteria import record
+
+    from finger_tap.commands.study import write_views
+    from finger_tap.optim.records import StudyResults
+
     excitation = load_coefficients(ROOT / "config" / "example_coefficients.yaml")
-    record = {"frequency": excitation.frequency, "amplitude": 0.31, "mass_scale": 1.0, "specific_tension": 50.0,
-              "coefficients": {"flexor": list(excitation.flexor), "extensor": list(excitation.extensor)}}
-    document = {"sweep": [record], "mass_50": [dict(record, mass_scale=0.5)]}
-    runs = runs_from_study(load_parameters(None), document)
-    assert list(runs) == ["sweep 2 Hz, A = 0.31 rad", "mass_50 2 Hz, A = 0.31 rad, mass x0.5"]
-    rrd = save_rrds(runs, tmp_path / "study.rrd")
+    case = record(frequency=excitation.frequency, amplitude=0.31, flexor=tuple(excitation.flexor),
+                  extensor=tuple(excitation.extensor))
+    results = StudyResults({})
+    results.add("sweep", case)
+    results.add("mass_50", dataclasses.replace(case, mass_scale=0.5))
+    rrd = write_views(default_plant(), default_task(), results, tmp_path / "study.rrd")
     verify(rrd)
     printed = rerun("rrd", "print", str(rrd))
-    assert all(name in printed for name in runs)
+    assert all(name in printed for name in ("sweep 2 Hz, A = 0.31 rad", "mass_50 2 Hz, A = 0.31 rad, mass x0.5"))
 
 
 def test_wall_clock_stamps_count_from_the_first_joint_state(tmp_path):
     """A simulator paced on the wall clock (no /clock) stamps epoch times: sim_time starts at 0."""
-    traj, params = trajectory(rate=1000.0, duration=0.5)
+    traj, task = trajectory(rate=1000.0, duration=0.5)
     path = tmp_path / "wall.mcap"
-    write_bag(path, Samples(traj, params, epoch=1.8e9))
+    write_bag(path, Samples(traj, task, epoch=1.8e9))
     run = run_from_topics(read_bag(path).topics)
     np.testing.assert_allclose(run.t, traj.t, atol=1e-6)
     np.testing.assert_allclose(run.t_muscle, traj.t, atol=1e-6)

@@ -4,9 +4,10 @@ import json
 
 import pytest
 
-from finger_tap.model import defaults
-from finger_tap.optim import SolveSettings
-from finger_tap.optim.study import GROUPS, StudyPlan, run_cases
+from finger_tap.model import default_plant
+from finger_tap.optim import SolveSettings, default_task
+from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults
+from finger_tap.optim.study import StudyPlan, open_results, run_cases
 from finger_tap.optim.study_outputs import finish
 
 RECORD_KEYS = {"frequency", "amplitude", "mass_scale", "specific_tension", "J", "J1", "J2", "tracking_share",
@@ -38,21 +39,21 @@ class Interrupt:
 @pytest.mark.slow
 def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
     path = tmp_path / "study.json"
-    base = defaults()
+    problem = default_plant(), default_task()
     with pytest.raises(KeyboardInterrupt):
-        run_cases(base, tiny_plan(), path, Interrupt(at_case=3))
+        run_cases(*problem, tiny_plan(), path, Interrupt(at_case=3))
     partial = json.loads(path.read_text())
     assert [r["frequency"] for r in partial["sweep"]] == [3.0, 5.0]
     assert partial["mass_50"] == [] and not (tmp_path / "study.json.tmp").exists()
 
     sink = Interrupt(at_case=99)
-    doc = run_cases(base, tiny_plan(), path, sink)
+    results = run_cases(*problem, tiny_plan(), path, sink)
     assert sink.lines[0].startswith("resuming") and "2 of 6 cases already done" in sink.lines[0]
     assert sink.lines[1].startswith("[3/6] mass_50 2 Hz")
-    assert doc["sweep"] == partial["sweep"]  # not re-solved
+    assert [r.to_json() for r in results.cases["sweep"]] == partial["sweep"]  # not re-solved
     assert "left" in sink.lines[3]  # time estimate once a case has been timed
 
-    finish(base, doc, tmp_path, sink)
+    finish(*problem, results, tmp_path, sink)
     final = json.loads(path.read_text())
     assert set(GROUPS) <= set(final)
     for group in GROUPS:
@@ -77,10 +78,33 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
         assert (tmp_path / png).stat().st_size > 10_000 and f"({png})" in report
 
 
-def test_a_different_plan_starts_afresh(tmp_path):
+def test_another_plan_or_a_damaged_file_is_never_overwritten_silently(tmp_path):
     path = tmp_path / "study.json"
-    path.write_text(json.dumps({"plan": {"quick": False}, "sweep": [{"frequency": 2.0}]}))
-    from finger_tap.optim.study import load_results
+    for text, problem in ((json.dumps({"plan": {"quick": False}, "sweep": []}), "another plan"),
+                          ('{"plan": {"quick": tru', "not valid JSON"),
+                          (json.dumps({"plan": tiny_plan().describe(), "sweep": [{"frequency": 2.0}]}), "missing")):
+        path.write_text(text)
+        with pytest.raises(StudyFileError, match=problem):
+            open_results(path, tiny_plan(), overwrite=False, say=print)
+        assert path.read_text() == text  # untouched
+        lines: list[str] = []
+        results = open_results(path, tiny_plan(), overwrite=True, say=lines.append)
+        assert results.cases["sweep"] == [] and results.plan == tiny_plan().describe()
+        backups = list(tmp_path.glob("study.json.*.bak"))
+        assert any(b.read_text() == text for b in backups) and "moved to" in lines[0]
+        assert not path.exists()
 
-    doc = load_results(path, tiny_plan())
-    assert doc["sweep"] == [] and doc["plan"] == tiny_plan().describe()
+
+def test_study_file_round_trip(tmp_path):
+    from test_optim_criteria import sweep
+
+    from finger_tap.optim.criteria import max_tapping_frequency
+
+    records = sweep([0.2, 0.5, 1.0], [0.1, 0.5, 2.0], [1e-4, 3e-4, 1e-3])
+    results = StudyResults(tiny_plan().describe())
+    for r in records:
+        results.add("sweep", r)
+    results.max_tapping_frequency = max_tapping_frequency(records, [])
+    results.write(tmp_path / "study.json")
+    again = StudyResults.read(tmp_path / "study.json")
+    assert again == results

@@ -3,7 +3,8 @@
 The same set as ``launch/finger_tap.launch.py``: the simulator publishes ``/clock``, the
 generator and the optimizer run on sim time. The run ends at ``--duration`` simulated
 seconds after the motion starts, on Ctrl-C (SIGINT) or SIGTERM; every node then gets
-SIGINT and the summary compares the live theta(t) with ``simulate`` of the same coefficients.
+SIGINT and the summary compares the live theta(t) with ``simulate`` of the same set from the
+same start, and gives the tracking of joint_states against desired_joint_states by stamp.
 """
 
 from __future__ import annotations
@@ -14,29 +15,36 @@ import signal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from finger_tap.commands.common import add_params_argument, parameters_from, positive
+from finger_tap.commands.common import (
+    add_params_argument,
+    positive,
+    problem_from,
+    writable_file,
+    writable_folder,
+)
 from finger_tap.errors import InputError
-from finger_tap.model import Excitation, Parameters, load_coefficients
-from finger_tap.model.parameters import default_parameters_path
+from finger_tap.model import Plant, load_coefficients
+from finger_tap.model.parameter_file import default_parameters_path
+from finger_tap.optim.task import Task
 from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
 
 if TYPE_CHECKING:
     from finger_tap.ros.observer import Observer
 
-#: Live and offline theta must agree to this RMS, deg (issue 4).
+#: Live and offline theta must agree to this RMS, deg.
 AGREEMENT_LIMIT = 0.5
+#: Wall seconds to wait at the end for the latched schedule, if the observer has not got it yet.
+SCHEDULE_WAIT = 10.0
+#: Largest real-time factor the simulator accepts.
+MAX_REAL_TIME_FACTOR = 1000.0
+
+HELP = "run the excitation generator, simulator and optimizer nodes, then summarize"
+DESCRIPTION = ("Start the excitation_generator, simulator and optimizer nodes (one process each, sim time from the "
+               "simulator's /clock), stop them after --duration simulated seconds of motion or on Ctrl-C/SIGTERM, "
+               "and compare the live motion with the offline simulation.")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "bringup",
-        help="run the excitation generator, simulator and optimizer nodes, then summarize",
-        description="Start the excitation_generator, simulator and optimizer nodes (one process each, sim time "
-                    "from the simulator's /clock), stop them after --duration simulated seconds of motion or on "
-                    "Ctrl-C/SIGTERM, and compare the live motion with the offline simulation.",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frequency", type=float, metavar="HZ",
                    help="tapping frequency (default: the coefficient file's, else task.frequency)")
     p.add_argument("--duration", type=float, default=10.0, metavar="S",
@@ -60,7 +68,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="FILE.mcap", help="also record every finger_tap topic (recorder node)")
     p.add_argument("--rerun", action="store_true",
                    help="also stream live to a Rerun viewer at 127.0.0.1:9876 (start one: rerun --bind 127.0.0.1)")
-    p.set_defaults(func=run)
 
 
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
@@ -70,27 +77,26 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
     The motion starts once ``listeners`` joint_states subscribers are matched (the simulator's
-    ``wait_for_listeners``).
+    ``wait_for_listeners``). The simulator takes the task from the generator's schedule.
     """
-    task = {"task.frequency": frequency}
     return [
-        NodeProcess("simulator", {**task, "publish_clock": True, "real_time_factor": real_time_factor,
+        NodeProcess("simulator", {"publish_clock": True, "real_time_factor": real_time_factor,
                                   "command_rate": rate, "publish_rate": publish_rate,
                                   "wait_for_listeners": listeners}, params_file),
-        NodeProcess("excitation_generator", {**task, "use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
+        NodeProcess("excitation_generator", {"use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
                                              "coefficients_file": coefficients or ""}, params_file),
-        NodeProcess("optimizer", {**task, "use_sim_time": True, "frequency": frequency,
+        NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency,
                                   "solve_on_start": coefficients is None, "quick": quick,
                                   "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
     ]
 
 
-def recorder_process(args: argparse.Namespace) -> NodeProcess | None:
+def recorder_process(record: Path | None, rerun: bool) -> NodeProcess | None:
     """The recorder for ``--record``/``--rerun`` (log times on the simulator's /clock), else None."""
-    if not (args.record or args.rerun):
+    if record is None and not rerun:
         return None
-    return NodeProcess("recorder", {"output": str(Path(args.record).resolve()) if args.record else "",
-                                    "rerun": bool(args.rerun), "use_sim_time": True})
+    return NodeProcess("recorder", {"output": str(record.resolve()) if record else "", "rerun": rerun,
+                                    "use_sim_time": True})
 
 
 class _Stop:
@@ -108,32 +114,39 @@ class _Stop:
             signal.signal(s, handler)
 
 
-def run(args: argparse.Namespace) -> int:
-    params = parameters_from(args)
+def _checked_arguments(args: argparse.Namespace, task: Task) -> tuple[float, float]:
+    """(duration s, frequency Hz) after checking every number and the coefficient file."""
     duration = positive("--duration", args.duration)
     positive("--rate", args.rate)
     positive("--publish-rate", args.publish_rate)
+    positive("--timeout", args.timeout)
     ratio = args.rate / args.publish_rate
     if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
         raise InputError(f"--publish-rate must divide --rate ({args.rate:g} Hz) a whole number of times, "
                          f"got {args.publish_rate:g} Hz")
-    if not (math.isfinite(args.real_time_factor) and args.real_time_factor >= 0):
-        raise InputError(f"--real-time-factor must be >= 0, got {args.real_time_factor!r}")
-    excitation = None
-    frequency = positive("--frequency", args.frequency) or params.task.frequency
+    if not (math.isfinite(args.real_time_factor) and 0 <= args.real_time_factor <= MAX_REAL_TIME_FACTOR):
+        raise InputError(f"--real-time-factor must be in [0, {MAX_REAL_TIME_FACTOR:g}], got {args.real_time_factor!r}")
+    frequency = positive("--frequency", args.frequency) or task.frequency
     if args.coefficients:
-        excitation = load_coefficients(args.coefficients, params.task.fourier_order)
+        excitation = load_coefficients(args.coefficients, task.fourier_order)
         if args.frequency is not None and not math.isclose(args.frequency, excitation.frequency):
             raise InputError(f"--frequency {args.frequency:g} Hz disagrees with {args.coefficients} "
                              f"({excitation.frequency:g} Hz)")
         frequency = excitation.frequency
+    return duration, frequency
+
+
+def run(args: argparse.Namespace) -> int:
+    plant, task = problem_from(args)
+    duration, frequency = _checked_arguments(args, task)
+    writable_folder("--run-dir", args.run_dir)
+    record = writable_file("--record", args.record) if args.record else None
     params_file = str(Path(args.params).resolve()) if args.params else str(default_parameters_path())
-    recorder = recorder_process(args)
+    recorder = recorder_process(record, args.rerun)
     # the motion starts once the observer, the optimizer and a recorder all listen: none misses its start
     nodes = node_processes(params_file=params_file, frequency=frequency, coefficients=args.coefficients,
                            real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
                            quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None))
-
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
     import rclpy
@@ -142,35 +155,15 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.ros.observer import Observer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    observer = Observer(params.task.fourier_order)
+    observer = Observer()
     group = ProcessGroup(args.run_dir, ros_environment())
-    finished = False
     try:
-        if recorder is not None:  # first: it subscribes to the contract topics before anything is published
-            group.start_node(recorder)
-            observer.spin_until(lambda: stop.signal is not None or bool(group.exited())
-                                or observer.count_subscribers("joint_states") >= 2, args.timeout)
-        group.start_node(nodes[0])
-        observer.spin_until(lambda: stop.signal is not None or bool(group.exited())
-                            or observer.count_publishers("joint_states") > 0, args.timeout)
-        for node in nodes[1:]:
-            group.start_node(node)
-        pace = "lockstep" if args.real_time_factor == 0 else f"real time x{args.real_time_factor:g}"
-        print(f"finger-tap bringup: {', '.join(group.processes)} running (logs in {args.run_dir}/); "
-              f"{frequency:g} Hz, {pace}, {duration:g} s of motion", flush=True)
-        finished = observer.spin_until(lambda: stop.signal is not None or bool(group.exited())
-                                       or observer.simulated >= duration, args.timeout)
+        reason = _run_nodes(group, observer, stop, nodes, recorder, args, duration, frequency)
     finally:
-        early = group.exited()
-        if recorder is not None:  # the nodes first: the recorder then takes all they published
-            group.send(signal.SIGINT, [n for n in group.processes if n != recorder.executable])
-            observer.spin_until(lambda: set(group.exited()) >= set(group.processes) - {recorder.executable}, 15.0)
-        statuses = group.stop(signal.SIGINT)
         stop.restore()
-    reason = ("Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM" if stop.signal is not None
-              else f"{', '.join(early)} exited early" if early else "end of --duration" if finished else "--timeout")
+    statuses = {n: p.returncode for n, p in group.processes.items()}
     print(f"stopped ({reason}); exit status: " + ", ".join(f"{n} {s}" for n, s in statuses.items()))
-    summary(observer, excitation, params, args)
+    summary(observer, plant, task, args)
     observer.close()
     rclpy.try_shutdown()
     if recorder is not None:
@@ -181,23 +174,67 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def summary(observer: Observer, excitation: Excitation | None, params: Parameters, args: argparse.Namespace) -> None:
-    """Print the live-versus-offline comparison for the set that drove the motion from its start."""
-    if excitation is None and observer.coefficients:
-        excitation = observer.coefficients[0][1]
-    end = next((n for n, _ in observer.coefficients[1:]), len(observer.stamps))
-    if excitation is None or end < 2:
-        print("no motion to compare (no coefficients or no joint_states received)")
-        return
-    if observer.theta[0] != 0.0:
-        print(f"the first joint_states received (t = {observer.stamps[0] * 1e-9:.6f} s, theta = {observer.theta[0]:.6g}"
-              " rad) is not the initial state (motion started before the observer matched): comparison skipped")
-        return
-    if end < len(observer.stamps):
-        print(f"a new coefficient set arrived after {end} samples: comparing the first set's stretch only")
+def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list[NodeProcess],
+               recorder: NodeProcess | None, args: argparse.Namespace, duration: float, frequency: float) -> str:
+    """Start the nodes, wait for the motion, stop them all (the recorder last); why the run ended."""
+    finished = False
+    interrupted = lambda: stop.signal is not None or bool(group.exited())  # noqa: E731
+    try:
+        if recorder is not None:  # first: it subscribes to the contract topics before anything is published
+            group.start_node(recorder)
+            observer.spin_until(lambda: interrupted() or observer.count_subscribers("joint_states") >= 2,
+                                args.timeout)
+        group.start_node(nodes[0])
+        observer.spin_until(lambda: interrupted() or observer.count_publishers("joint_states") > 0, args.timeout)
+        for node in nodes[1:]:
+            group.start_node(node)
+        pace = "lockstep" if args.real_time_factor == 0 else f"real time x{args.real_time_factor:g}"
+        print(f"finger-tap bringup: {', '.join(group.processes)} running (logs in {args.run_dir}/); "
+              f"{frequency:g} Hz, {pace}, {duration:g} s of motion", flush=True)
+        finished = observer.spin_until(lambda: interrupted() or observer.simulated >= duration, args.timeout)
+        # a short lockstep run can end before discovery delivers the latched schedule to the observer:
+        # it still comes while the generator runs
+        observer.spin_until(lambda: interrupted() or bool(observer.schedule), SCHEDULE_WAIT)
+    finally:
+        early = group.exited()
+        # the nodes first, the observer taking what they sent meanwhile; then the recorder, which takes it all
+        nodes_only = [n for n in group.processes if recorder is None or n != recorder.executable]
+        group.send(signal.SIGINT, nodes_only)
+        observer.spin_until(lambda: set(group.exited()) >= set(nodes_only), 15.0)
+        group.stop(signal.SIGINT)
+    if stop.signal is not None:
+        return "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
+    if early:
+        return f"{', '.join(early)} exited early"
+    return "end of --duration" if finished else "--timeout"
+
+
+def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespace) -> None:
+    """Print the tracking by stamp and the live-versus-offline comparison for the set that started the motion."""
     from finger_tap.ros.observer import compare_offline
 
-    agreement = compare_offline(params, excitation, np.array(observer.stamps[:end]), np.array(observer.theta[:end]),
+    if observer.rejections.total:
+        print(f"observer {observer.rejections.summary()}")
+    stamps, theta = observer.stamps, observer.theta
+    if stamps.size < 2 or not observer.schedule:
+        print("no motion to compare (no schedule or no joint_states received)")
+        return
+    tracking = observer.tracking()
+    if tracking is not None:
+        print(f"tracking by stamp      {tracking[1]:8.4f} deg RMS  (joint_states - desired_joint_states, "
+              f"{tracking[0]} matched samples)")
+    playing = [p for _, p in observer.schedule if p.set_origin_ns <= stamps[0]]
+    if not playing or not playing[-1].on_boundary(int(stamps[0])):
+        print(f"the first joint_states received (t = {stamps[0] * 1e-9:.6f} s) is not a start of the set "
+              "(the observer matched after the motion started): comparison skipped")
+        return
+    first = playing[-1]
+    later = [p.set_origin_ns for _, p in observer.schedule if p.set_origin_ns > stamps[0]]
+    end = int(stamps.searchsorted(min(later), "right")) if later else stamps.size
+    if end < stamps.size:
+        print(f"a new coefficient set started after {end} samples: comparing the first set's stretch only")
+    start = first.start_state(task, plant)
+    agreement = compare_offline(plant, task, first.excitation, start, stamps[:end], theta[:end],
                                 round(1e9 / args.publish_rate))
     for line in agreement.lines(AGREEMENT_LIMIT):
         print(line)

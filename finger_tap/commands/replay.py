@@ -13,22 +13,19 @@ from finger_tap.errors import InputError
 BIND = "127.0.0.1"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "replay",
-        help="show a recorded run (MCAP) in Rerun",
-        description="Log a finger_tap MCAP recording to Rerun with the finger_tap blueprint (theta_d vs theta, "
-                    "u and a per muscle, tendon forces, fibre velocities, cost, 3D finger) on the sim_time "
-                    "timeline. Reads recordings cut short by a killed recorder up to their last complete chunk. "
-                    "Servers bind 127.0.0.1 only.",
-    )
+HELP = "show a recorded run (MCAP) in Rerun"
+DESCRIPTION = ("Log a finger_tap MCAP recording to Rerun with the finger_tap blueprint (theta_d vs theta, u and a per "
+               "muscle, tendon forces, fibre velocities, cost, 3D finger) on the sim_time timeline. Reads recordings "
+               "cut short by a killed recorder up to their last complete chunk. Servers bind 127.0.0.1 only.")
+
+
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("mcap", metavar="FILE.mcap", help="recording to replay")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--save", metavar="FILE.rrd", help="write an .rrd file instead of showing it")
     mode.add_argument("--spawn", action="store_true", help="open the native Rerun viewer (the default)")
     mode.add_argument("--serve-web", action="store_true", help="serve the web viewer until Ctrl-C")
     p.add_argument("--port", type=int, default=9090, metavar="P", help="web viewer port for --serve-web (default 9090)")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,20 +4,17 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-from finger_tap.commands.common import add_params_argument, finite, parameters_from, positive
+from finger_tap.commands.common import add_params_argument, finite, positive, problem_from, writable_file
 from finger_tap.errors import InputError
-from finger_tap.model import load_coefficients, simulate
+from finger_tap.model import load_coefficients, static_start
+
+HELP = "simulate the finger driven by a coefficient file"
+DESCRIPTION = ("Forward-simulate the finger driven by Fourier excitations and write the trajectory as CSV (SI units). "
+               "The task frequency (and amplitude, if given) come from the coefficient file.")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "simulate",
-        help="simulate the finger driven by a coefficient file",
-        description="Forward-simulate the finger driven by Fourier excitations and write the trajectory as CSV "
-                    "(SI units). The task frequency (and amplitude, if given) come from the coefficient file.",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--coefficients", required=True, metavar="C.yaml", help="coefficient file (paper form)")
     add_params_argument(p)
     p.add_argument("--t-end", type=float, metavar="S", help="simulated time, s (default: task.cycles / frequency)")
@@ -27,35 +24,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt-out", type=float, metavar="S", help="output spacing, s (default: every integrator step)")
     p.add_argument("--out", required=True, metavar="traj.csv", help="trajectory CSV to write")
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write the run's Rerun views (as finger-tap replay)")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    params = parameters_from(args)
-    excitation = load_coefficients(args.coefficients, params.task.fourier_order)
-    overrides = {"task.frequency": excitation.frequency}
-    if excitation.amplitude is not None:
-        overrides["task.amplitude"] = excitation.amplitude
-    params = params.replace(**overrides)
-    t_end = positive("--t-end", args.t_end)
+    plant, task = problem_from(args)
+    excitation = load_coefficients(args.coefficients, task.fourier_order)
+    task = task.matching(excitation)
+    out = writable_file("--out", args.out)
+    rrd = writable_file("--rrd", args.rrd) if args.rrd else None
+    t_end = positive("--t-end", args.t_end) or task.duration
     dt_out = positive("--dt-out", args.dt_out)
-    if dt_out is not None and dt_out > (t_end or params.task.duration):
-        raise InputError(f"--dt-out must not exceed the simulated time {t_end or params.task.duration:g} s")
-    start = time.perf_counter()
-    trajectory = simulate(params, excitation, t_end, finite("--theta0", args.theta0),
-                          finite("--omega0", args.omega0), dt_out)
-    wall = time.perf_counter() - start
-    out = Path(args.out)
+    if dt_out is not None and dt_out > t_end:
+        raise InputError(f"--dt-out must not exceed the simulated time {t_end:g} s")
+    start = task.start_state(plant, excitation)
+    if args.theta0 is not None or args.omega0 is not None:
+        theta = finite("--theta0", args.theta0)
+        omega = finite("--omega0", args.omega0)
+        start = static_start(plant, start.theta if theta is None else theta, start.omega if omega is None else omega,
+                             excitation.evaluate(0.0)[0])
+    tic = time.perf_counter()
+    trajectory = task.simulate(plant, excitation, start, t_end, dt_out)
+    wall = time.perf_counter() - tic
     out.parent.mkdir(parents=True, exist_ok=True)
+    replaced = out.exists()
     trajectory.write_csv(out)
     print(f"J1 = {trajectory.effort:.6g}  (effort)")
     print(f"J2 = {trajectory.tracking:.6g}  (tracking)")
-    print(f"J  = {trajectory.cost:.6g}  (mu = {params.task.effort_weight:g})")
+    print(f"J  = {task.cost(trajectory.effort, trajectory.tracking):.6g}  (mu = {task.effort_weight:g})")
     print(f"wall time: {wall * 1e3:.2f} ms for {trajectory.t[-1]:.4g} s simulated; "
-          f"{trajectory.t.size} samples -> {out}")
-    if args.rrd:
+          f"{trajectory.t.size} samples -> {out}" + (" (replaced the existing file)" if replaced else ""))
+    if rrd is not None:
         from finger_tap.io.rerun_views import save_rrd
         from finger_tap.io.runs import run_from_trajectory
 
-        print(f"Rerun views -> {save_rrd(run_from_trajectory(trajectory, params), args.rrd)}")
+        print(f"Rerun views -> {save_rrd(run_from_trajectory(trajectory, task), rrd)}")
     return 0

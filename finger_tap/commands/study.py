@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from finger_tap.commands.common import add_params_argument, parameters_from
+from finger_tap.commands.common import add_params_argument, problem_from, writable_file, writable_folder
+
+HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
+DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific tension), "
+               "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes), then the activation "
+               "frequency response, figures and REPORT.md. A study.json of another plan is never overwritten "
+               "unless --overwrite, which keeps it as a .bak.")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "study",
-        help="run the paper's study (sweeps, sensitivities, frequency response) and write a report",
-        description="Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific "
-                    "tension), writing study.json after each (Ctrl-C keeps what is done; a rerun resumes), then "
-                    "the activation frequency response, figures and REPORT.md.",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
     add_params_argument(p)
     p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results/)")
     p.add_argument("--quick", action="store_true", help="few cases, small budgets (CI: whole pipeline in minutes)")
@@ -27,26 +25,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
     p.add_argument("--report-only", action="store_true",
                    help="solve nothing: redo the frequency response, figures and REPORT.md from DIR/study.json")
-    p.set_defaults(func=run)
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh when DIR/study.json holds another plan or cannot be read (it is kept as a .bak)")
 
 
 def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
+    from finger_tap.optim.records import StudyResults
     from finger_tap.optim.study import StudyPlan, run_cases
     from finger_tap.optim.study_outputs import finish
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    base = parameters_from(args)
-    plan = StudyPlan.make(base, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
-    out = Path(args.out)
+    plant, task = problem_from(args)
+    plan = StudyPlan.make(task, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
+    out = writable_folder("--out", args.out)
+    rrd = writable_file("--rrd", args.rrd) if args.rrd else None
     if args.report_only:
-        path = out / "study.json"
-        try:
-            document = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"--report-only needs a readable {path}: {exc}") from None
-        finish(base, document, out, print)
+        finish(plant, task, StudyResults.read(out / "study.json"), out, print)
         return 0
     out.mkdir(parents=True, exist_ok=True)
 
@@ -54,14 +50,27 @@ def run(args: argparse.Namespace) -> int:
         print(line, flush=True)
 
     try:
-        document = run_cases(base, plan, out / "study.json", say)
+        results = run_cases(plant, task, plan, out / "study.json", say, overwrite=args.overwrite)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise
-    finish(base, document, out, say)
-    if args.rrd:
-        from finger_tap.io.rerun_views import save_rrds
-        from finger_tap.io.runs import runs_from_study
-
-        say(f"Rerun views -> {save_rrds(runs_from_study(base, document), args.rrd)}")
+    finish(plant, task, results, out, say)
+    if rrd is not None:
+        say(f"Rerun views -> {write_views(plant, task, results, rrd)}")
     return 0
+
+
+def write_views(plant, task, results, path: Path) -> Path:
+    """Every solved case's re-simulated optimum in one .rrd, one recording per case (keyed by its label)."""
+    from finger_tap.io.rerun_views import save_rrds
+    from finger_tap.io.runs import run_from_trajectory
+    from finger_tap.optim.figures import case_trajectory
+    from finger_tap.optim.records import GROUPS
+    from finger_tap.optim.study import Case
+
+    runs = {}
+    for group in GROUPS:
+        for record in results.cases[group]:
+            trajectory, case_task = case_trajectory(plant, task, record)
+            runs[Case.of(group, record).label()] = run_from_trajectory(trajectory, case_task)
+    return save_rrds(runs, path)

@@ -11,9 +11,8 @@ killed with SIGKILL loses only the chunk it was filling.
 Reading (:func:`read_bag`) walks the records with ``mcap``'s sequential reader and stops cleanly at
 a truncated tail, so it reads finished and killed recordings alike. :meth:`TopicMessages.columns`
 turns a topic into numpy columns: the decoding is ``mcap_ros2``'s; when every message on the topic
-has the same size (fixed layout, as for all finger_tap topics) the byte offsets of the requested
-fields are located once by re-encoding a decoded message with sentinel values and then read for
-all messages at once, checked against a full decode of a sample.
+has the same size (fixed layout, as for all finger_tap topics) the byte offset of each requested
+field is located once and read for all messages at once, checked against a full decode of a sample.
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
-from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory
 
 from finger_tap.errors import InputError
 
@@ -323,20 +322,6 @@ def field_value(message: Any, path: str) -> Any:
     return value
 
 
-def _set_field(message: Any, path: str, value: Any) -> None:
-    parts = _parts(path)
-    target = message
-    for name, index in parts[:-1]:
-        target = getattr(target, name)
-        if index is not None:
-            target = target[index]
-    name, index = parts[-1]
-    if index is None:
-        setattr(target, name, value)
-    else:
-        getattr(target, name)[index] = value
-
-
 @dataclass
 class TopicMessages:
     """The messages of one topic: serialized payloads with their log times (ns)."""
@@ -352,7 +337,8 @@ class TopicMessages:
         return len(self.payloads)
 
     def _decoder(self) -> Any:
-        return generate_dynamic(self.type_name, self.definition)[self.type_name]
+        schema = Schema(id=0, name=self.type_name, encoding=SchemaEncoding.ROS2, data=self.definition.encode())
+        return DecoderFactory().decoder_for(MessageEncoding.CDR, schema)
 
     def decoded(self) -> list[Any]:
         """All messages decoded by ``mcap_ros2``."""
@@ -375,46 +361,40 @@ class TopicMessages:
         return {p: np.asarray([field_value(m, p) for m in decoded]) for p in paths}
 
     def _fixed_layout_columns(self, paths: list[str]) -> dict[str, np.ndarray] | None:
-        """Columns read at fixed byte offsets, or None when the layout is not fixed/verifiable."""
+        """Columns read at fixed byte offsets, or None when the layout is not fixed or cannot be verified.
+
+        The offset of each field is where the little-endian bytes of its value, decoded from the
+        first message, sit in that message; of several such places, the one whose bytes equal the
+        decoded value in 32 messages spread over the topic. Every column is then checked against a
+        full decode of those 32 (a field always equal to another reads the same either way).
+        """
         size = len(self.payloads[0])
         n = len(self.payloads)
         if n < 64 or any(len(p) != size for p in self.payloads) or self.payloads[0][1:2] != b"\x01":
             return None
         decode = self._decoder()
-        encode = serialize_dynamic(self.type_name, self.definition)[self.type_name]
-        probe = decode(self.payloads[0])
-        formats: dict[str, str] = {}
-        for i, path in enumerate(paths):
-            value = field_value(probe, path)
-            if isinstance(value, float):
-                formats[path] = "<d"
-                _set_field(probe, path, float.fromhex(f"0x1.{0x5A17C0FFEE000 + i:013x}p-999"))
-            elif isinstance(value, int) and not isinstance(value, bool):
-                formats[path] = "<i"
-                _set_field(probe, path, 0x5A17C000 + i)
-            else:
-                return None
-        sentinel = encode(probe)
-        if len(sentinel) > size:  # the middleware may append alignment padding; the prefix is what counts
-            return None
-        offsets: dict[str, int] = {}
-        for path in paths:
-            value = field_value(probe, path)
-            pattern = struct.pack(formats[path], value)
-            at = sentinel.find(pattern)
-            if at < 0 or sentinel.find(pattern, at + 1) >= 0:
-                return None
-            offsets[path] = at
+        probes = np.unique(np.linspace(0, n - 1, 32).astype(int))
+        decoded = {int(k): decode(self.payloads[k]) for k in probes}
         table = np.frombuffer(b"".join(self.payloads), dtype=np.uint8).reshape(n, size)
         out = {}
-        for path, at in offsets.items():
-            width = struct.calcsize(formats[path])
-            raw = np.ascontiguousarray(table[:, at:at + width]).view(formats[path]).ravel()
-            out[path] = raw.astype(np.float64 if formats[path] == "<d" else np.int64)
-        for k in np.unique(np.linspace(0, n - 1, 16).astype(int)):
-            message = decode(self.payloads[k])
-            if any(field_value(message, p) != out[p][k] for p in paths):
+        for path in paths:
+            value = field_value(decoded[0], path)
+            if isinstance(value, float):
+                fmt = "<d"
+            elif isinstance(value, int) and not isinstance(value, bool):
+                fmt = "<i"
+            else:
                 return None
+            width = struct.calcsize(fmt)
+            pattern = b"(?=" + re.escape(struct.pack(fmt, value)) + b")"  # overlapping occurrences too
+            candidates = [m.start() for m in re.finditer(pattern, self.payloads[0])]
+            found = next((at for at in candidates if all(
+                struct.unpack_from(fmt, self.payloads[k], at)[0] == field_value(decoded[k], path) for k in decoded)),
+                None)
+            if found is None:
+                return None
+            raw = np.ascontiguousarray(table[:, found:found + width]).view(fmt).ravel()
+            out[path] = raw.astype(np.float64 if fmt == "<d" else np.int64)
         return out
 
 

@@ -12,17 +12,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from finger_tap.contract import MUSCLE_STATE_FIELDS
 from finger_tap.io.mcap_bag import TopicMessages
 
 if TYPE_CHECKING:  # the model (numba) is not needed to replay a recording
-    from finger_tap.model import Parameters, Trajectory
-
-#: muscle_states is muscle (flexor, extensor) x field, row-major (issue 4).
-MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
+    from finger_tap.model import Trajectory
+    from finger_tap.optim.task import Task
 
 
 def _samples() -> np.ndarray:
@@ -84,50 +83,30 @@ class TimeBase:
         return cls(0.0, first_log_time if first_log_time > WALL_CLOCK_AFTER else 0.0)
 
 
-def running_cost(traj: Trajectory, params: Parameters) -> np.ndarray:
+def running_cost(traj: Trajectory, task: Task) -> np.ndarray:
     """(n, 3) J1, J2, J of the run so far at each sample of ``traj`` (trapezoid rule, MODEL.md s. 6).
 
     At the last sample of a whole-cycle run this is the trajectory's own (J1, J2, J).
     """
-    effort = np.sum(traj.activation ** 2, axis=1)
-    tracking = ((traj.theta - traj.theta_desired) / params.task.amplitude) ** 2
+    squares = np.sum(traj.activation ** 2, axis=1)
+    errors = ((traj.theta - traj.theta_desired) / task.amplitude) ** 2
     elapsed = traj.t - traj.t[0]
     out = np.empty((traj.t.size, 3))
-    for col, f in enumerate((effort, tracking)):
+    for col, f in enumerate((squares, errors)):
         integral = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(traj.t) * (f[1:] + f[:-1]))])
         out[:, col] = np.divide(integral, elapsed, out=f.astype(float).copy(), where=elapsed > 0)
-    mu = params.task.effort_weight
-    out[:, 2] = mu * out[:, 0] + (1.0 - mu) * out[:, 1]
+    out[:, 2] = task.cost(out[:, 0], out[:, 1])
     return out
 
 
-def run_from_trajectory(traj: Trajectory, params: Parameters) -> RunData:
-    """The views of an offline simulation; the cost is the running cost (:func:`running_cost`)."""
+def run_from_trajectory(traj: Trajectory, task: Task) -> RunData:
+    """The views of an offline simulation of ``task``; the cost is the running cost (:func:`running_cost`)."""
     return RunData(
         t=traj.t, theta=traj.theta, t_desired=traj.t, theta_desired=traj.theta_desired,
         t_muscle=traj.t, excitation=traj.excitation, activation=traj.activation,
         fiber_velocity=traj.fiber_velocity, tendon_force=traj.tendon_force,
-        t_cost=traj.t, cost=running_cost(traj, params),
+        t_cost=traj.t, cost=running_cost(traj, task),
     )
-
-
-def runs_from_study(base: Parameters, document: Mapping[str, Any]) -> dict[str, RunData]:
-    """The views of every solved case of a study document (study.json), keyed by case label.
-
-    Each case's optimum is re-simulated offline with the case's parameters (``Case.parameters``).
-    """
-    from finger_tap.model import simulate
-    from finger_tap.optim.case_metrics import record_excitation
-    from finger_tap.optim.study import GROUPS, Case
-
-    out = {}
-    for group in GROUPS:
-        for record in document.get(group, []):
-            case = Case(group, record["frequency"], record["amplitude"], record["mass_scale"],
-                        record["specific_tension"])
-            params = case.parameters(base)
-            out[case.label()] = run_from_trajectory(simulate(params, record_excitation(record)), params)
-    return out
 
 
 def _find(topics: Mapping[str, TopicMessages], name: str) -> TopicMessages | None:

@@ -1,4 +1,7 @@
-"""ROS-free numerical core: parameters, Thelen 2003 muscles, finger dynamics, excitations, simulation."""
+"""ROS-free numerical core: the plant, its state, Thelen 2003 muscles, finger dynamics, excitations, simulation.
+
+Nothing here knows the task (what the finger is asked to do): that is :mod:`finger_tap.optim.task`.
+"""
 
 from finger_tap.model.excitation import (
     CoefficientError,
@@ -8,11 +11,13 @@ from finger_tap.model.excitation import (
     paper_to_linear,
     save_coefficients,
 )
-from finger_tap.model.parameters import ParameterError, Parameters, defaults, load_parameters
-from finger_tap.model.simulation import BatchSimulator, TimeGrid, Trajectory, initial_state, simulate
+from finger_tap.model.parameter_file import ParameterError
+from finger_tap.model.plant import Plant, default_plant, load_plant
+from finger_tap.model.simulation import Reference, TimeGrid, Trajectory, simulate
+from finger_tap.model.state import State, static_start
 
 __all__ = [
-    "BatchSimulator", "CoefficientError", "Excitation", "ParameterError", "Parameters", "TimeGrid",
-    "Trajectory", "defaults", "initial_state", "linear_to_paper", "load_coefficients", "load_parameters",
-    "paper_to_linear", "save_coefficients", "simulate",
+    "CoefficientError", "Excitation", "ParameterError", "Plant", "Reference", "State", "TimeGrid", "Trajectory",
+    "default_plant", "linear_to_paper", "load_coefficients", "load_plant", "paper_to_linear", "save_coefficients",
+    "simulate", "static_start",
 ]

@@ -1,7 +1,8 @@
 """Equations of motion of the finger and its two muscles, and the compiled RK4 step.
 
 State x = (theta [rad], omega [rad/s], a_flexor, a_extensor, l_ce_flexor [m],
-l_ce_extensor [m]); inputs are the two excitations u in [0, 1]. One step function
+l_ce_extensor [m]) as in :mod:`finger_tap.model.state`, passed as six scalars so the
+step inlines; inputs are the two excitations u in [0, 1]. One step function
 serves the offline simulator, the batched optimizer and the simulator node.
 """
 
@@ -13,9 +14,6 @@ from numba import njit
 
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate, contraction, musculotendon_length
-
-#: Names of the state entries, in order.
-STATE_NAMES = ("theta", "omega", "a_flexor", "a_extensor", "lce_flexor", "lce_extensor")
 
 #: Largest |lambda h| allowed per RK4 (sub)step; RK4's real stability limit is 2.785.
 STABLE_LAMBDA_H = 2.0

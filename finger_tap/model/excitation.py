@@ -20,9 +20,9 @@ import numpy as np
 import yaml
 from numba import njit
 
+from finger_tap.contract import MUSCLES
 from finger_tap.errors import InputError
 
-MUSCLES = ("flexor", "extensor")
 #: Samples per period used to check 0 <= u <= 1 "anywhere on the period".
 CHECK_SAMPLES = 4096
 #: Slack allowed on the bound check: optimizers meet constraints to about this; the

@@ -1,7 +1,7 @@
 """Index layout of the packed parameter array read by the compiled dynamics.
 
 The compiled code takes one float64 array instead of Python objects (as MuJoCo
-keeps ``mjModel`` flat): :func:`pack` builds it from :class:`Parameters`.
+keeps ``mjModel`` flat): :func:`pack` builds it from a :class:`~finger_tap.model.plant.Plant`.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ FV_EXTRAP = 0.95
 
 
 def pack(p) -> np.ndarray:
-    """Flatten :class:`~finger_tap.model.parameters.Parameters` into the compiled layout."""
+    """Flatten a :class:`~finger_tap.model.plant.Plant` into the compiled layout."""
     out = np.zeros(SIZE)
     out[INERTIA] = p.finger.inertia
     out[MASS] = p.finger.mass

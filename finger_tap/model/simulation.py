@@ -1,4 +1,4 @@
-"""Forward simulation of the tapping task: whole trajectories, and batched costs.
+"""Forward simulation of the finger: whole trajectories, the batched and the zero-order-hold kernels.
 
 Integrator: classical RK4 with a fixed step (default 0.5 ms, ``simulation.time_step``).
 Fixed steps make J a smooth function of the coefficients, which batched finite-difference
@@ -7,12 +7,15 @@ stability interval (|lambda h| < 2.78) covers the Jacobian eigenvalues met here
 (up to about 3e3 1/s, so h < 0.9 ms); the step is chosen for accuracy (theta within
 1e-5 rad of a converged reference, see ``test/test_convergence.py``). Excitations are
 sampled at the RK4 stage times (every half step), so the series is evaluated once per
-grid and not inside the loop. Cost integrals use the trapezoid rule on the step grid.
+grid and not inside the loop. Cost integrals (J1, and J2 against a :class:`Reference`)
+use the trapezoid rule on the step grid. Nothing here knows the task: the start state and
+the reference are the caller's (:class:`finger_tap.optim.task.Task` makes both).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,9 +23,10 @@ from numba import njit, prange
 
 from finger_tap.model import layout as L
 from finger_tap.model.dynamics import joint_torque, rk4_step
-from finger_tap.model.excitation import Excitation, fourier_basis
-from finger_tap.model.muscle import clamp_activation, contraction, musculotendon_length, static_fiber_length
-from finger_tap.model.parameters import Parameters
+from finger_tap.model.excitation import Excitation
+from finger_tap.model.muscle import contraction, musculotendon_length
+from finger_tap.model.plant import Plant
+from finger_tap.model.state import State, _static_start
 
 
 @dataclass(frozen=True)
@@ -62,31 +66,48 @@ class TimeGrid:
         return np.arange(self.n_steps // self.stride + 1) * (self.step * self.stride)
 
 
+@dataclass(frozen=True)
+class Reference:
+    """The angle a run is scored against: J2 = mean over the run of ((theta - angle(t)) / scale)^2."""
+
+    angle: Callable[[np.ndarray], np.ndarray]  #: rad at times t (s)
+    scale: float  #: rad, normalizes the error (the task amplitude)
+
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A simulated run. Arrays are sampled at ``t``; per-muscle arrays have columns flexor, extensor."""
+    """A simulated run. Arrays are sampled at ``t``; per-muscle arrays have columns flexor, extensor.
+
+    ``effort`` (J1) and, with a :class:`Reference`, ``tracking`` (J2) are means over the whole
+    run by the trapezoid rule on the integrator's step grid, whatever the output spacing.
+    """
 
     t: np.ndarray  #: s
     theta: np.ndarray  #: rad, MCP angle, flexion positive
     omega: np.ndarray  #: rad/s
-    theta_desired: np.ndarray  #: rad
     excitation: np.ndarray = field(repr=False)  #: u, (n, 2)
     activation: np.ndarray = field(repr=False)  #: a, (n, 2)
     fiber_length: np.ndarray = field(repr=False)  #: l_ce, m, (n, 2)
     fiber_velocity: np.ndarray = field(repr=False)  #: v_ce, m/s, (n, 2), negative shortening
     tendon_force: np.ndarray = field(repr=False)  #: N, (n, 2)
-    muscle_torque: np.ndarray = field(repr=False)  #: N m, r_f F_f - r_e F_e
-    effort: float = 0.0  #: J1
-    tracking: float = 0.0  #: J2
-    cost: float = 0.0  #: J = mu J1 + (1 - mu) J2
+    muscle_torque: np.ndarray = field(repr=False)  #: N m, net muscle torque r_f F_f - r_e F_e
+    effort: float = 0.0  #: J1, mean of a_f^2 + a_e^2
+    theta_desired: np.ndarray | None = field(default=None, repr=False)  #: rad, the reference at t
+    tracking: float | None = None  #: J2, mean of ((theta - theta_desired) / scale)^2
 
     CSV_COLUMNS = (
         "t", "theta", "omega", "theta_desired", "u_flexor", "u_extensor", "a_flexor", "a_extensor",
         "lce_flexor", "lce_extensor", "vce_flexor", "vce_extensor", "force_flexor", "force_extensor",
     )
 
+    def state(self, i: int) -> State:
+        """The state at sample ``i`` (negative counts from the end)."""
+        return State.of(self.theta[i], self.omega[i], self.activation[i], self.fiber_length[i])
+
     def table(self) -> np.ndarray:
-        """(n, 14) array in :attr:`CSV_COLUMNS` order."""
+        """(n, 14) array in :attr:`CSV_COLUMNS` order (a run with a reference: theta_desired is a column)."""
+        if self.theta_desired is None:
+            raise ValueError("a trajectory simulated without a reference has no theta_desired column")
         return np.column_stack([
             self.t, self.theta, self.omega, self.theta_desired, self.excitation, self.activation,
             self.fiber_length, self.fiber_velocity, self.tendon_force,
@@ -97,38 +118,12 @@ class Trajectory:
         np.savetxt(path, self.table(), delimiter=",", header=",".join(self.CSV_COLUMNS), comments="", fmt="%.10g")
 
 
-def desired_angle(t: np.ndarray, amplitude: float, frequency: float) -> np.ndarray:
-    """theta_d(t) = A sin(2 pi f t), rad."""
-    return amplitude * np.sin(2.0 * math.pi * frequency * np.asarray(t, dtype=float))
-
-
-def initial_state(params: Parameters, u0: np.ndarray, theta0: float | None = None,
-                  omega0: float | None = None) -> np.ndarray:
-    """MODEL.md section 6 initial state (6,): theta_d(0), theta_d'(0), a = u(0), fibres static.
-
-    ``theta0``/``omega0`` override the finger state; activations are u(0) clamped to
-    [a_min, 1] and fibre lengths solve the static tendon-fibre equilibrium (v = 0).
-    """
-    task = params.task
-    theta = 0.0 if theta0 is None else float(theta0)
-    omega = 2.0 * math.pi * task.frequency * task.amplitude if omega0 is None else float(omega0)
-    return _initial_state(params.packed(), float(u0[0]), float(u0[1]), theta, omega)
-
-
 @njit(cache=True, error_model="numpy")
-def _initial_state(p, u_f, u_e, theta, omega):
-    a_f = clamp_activation(u_f, p[L.A_MIN])
-    a_e = clamp_activation(u_e, p[L.A_MIN])
-    l_f = static_fiber_length(a_f, musculotendon_length(theta, p, L.FLEXOR), p, L.FLEXOR)
-    l_e = static_fiber_length(a_e, musculotendon_length(theta, p, L.EXTENSOR), p, L.EXTENSOR)
-    return np.array([theta, omega, a_f, a_e, l_f, l_e])
+def _integrate(p, u, h, x0, theta_ref, scale, out, stride):
+    """RK4 over the grid; u (2n+1, 2) at half steps, theta_ref (n+1,) rad. Fills ``out`` every stride steps.
 
-
-@njit(cache=True, error_model="numpy")
-def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
-    """RK4 over the grid; u (2n+1, 2) at half steps, theta_d (n+1,). Fills ``out`` every stride steps.
-
-    Returns (J1, J2) by the trapezoid rule. ``out`` may have zero rows (costs only).
+    Returns the means of a_f^2 + a_e^2 and of ((theta - theta_ref) / scale)^2 by the trapezoid
+    rule (J1, J2). ``out`` may have zero rows (costs only).
     """
     n = (u.shape[0] - 1) // 2
     x0_, x1, x2, x3, x4, x5 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]
@@ -136,7 +131,7 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
     if store:
         out[0, 0], out[0, 1], out[0, 2], out[0, 3], out[0, 4], out[0, 5] = x0_, x1, x2, x3, x4, x5
     e_prev = x2 * x2 + x3 * x3
-    r = (x0_ - theta_d[0]) / amplitude
+    r = (x0_ - theta_ref[0]) / scale
     t_prev = r * r
     j1 = 0.0
     j2 = 0.0
@@ -147,7 +142,7 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
             h, p,
         )
         e = x2 * x2 + x3 * x3
-        r = (x0_ - theta_d[k + 1]) / amplitude
+        r = (x0_ - theta_ref[k + 1]) / scale
         tr = r * r
         j1 += 0.5 * h * (e_prev + e)
         j2 += 0.5 * h * (t_prev + tr)
@@ -161,9 +156,9 @@ def _integrate(p, u, h, x0, theta_d, amplitude, out, stride):
 
 
 @njit(cache=True, error_model="numpy")
-def _set_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
-    """(J1, J2) of one linear-form set (2, 2K+1); its excitations on the stage grid
-    (basis (2n+1, 2K+1)) are formed in a buffer of its own."""
+def _set_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
+    """(J1, J2) of one linear-form set (2, 2K+1) from the static start at (theta0, omega0) for u(0); its
+    excitations on the stage grid (basis (2n+1, 2K+1)) are formed in a buffer of its own."""
     n_stage, n_coef = basis.shape
     u = np.zeros((n_stage, 2))
     for j in range(n_stage):
@@ -172,26 +167,26 @@ def _set_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
             for k in range(n_coef):
                 acc += basis[j, k] * coefficients[m, k]
             u[j, m] = acc
-    x0 = _initial_state(p, u[0, 0], u[0, 1], theta0, omega0)
-    return _integrate(p, u, h, x0, theta_d, amplitude, np.empty((0, 6)), 1)
+    x0 = _static_start(p, theta0, omega0, u[0, 0], u[0, 1])
+    return _integrate(p, u, h, x0, theta_ref, scale, np.empty((0, 6)), 1)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _batch_costs(p, basis, coefficients, h, theta_d, amplitude, theta0, omega0):
+def _batch_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
     """(B, 2) array of (J1, J2) for (B, 2, 2K+1) linear-form coefficients, in parallel over B."""
     result = np.empty((coefficients.shape[0], 2))
     for i in prange(coefficients.shape[0]):
-        result[i, 0], result[i, 1] = _set_costs(p, basis, coefficients[i], h, theta_d, amplitude, theta0, omega0)
+        result[i, 0], result[i, 1] = _set_costs(p, basis, coefficients[i], h, theta_ref, scale, theta0, omega0)
     return result
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _batch_states(p, u, h, theta_d, amplitude, theta0, omega0):
+def _batch_states(p, u, h, theta_ref, scale, theta0, omega0):
     """(B, n + 1, 6) states on the step grid for B excitation grids u (B, 2n + 1, 2), in parallel."""
     out = np.empty((u.shape[0], (u.shape[1] - 1) // 2 + 1, 6))
     for i in prange(u.shape[0]):
-        x0 = _initial_state(p, u[i, 0, 0], u[i, 0, 1], theta0, omega0)
-        _integrate(p, u[i], h, x0, theta_d, amplitude, out[i], 1)
+        x0 = _static_start(p, theta0, omega0, u[i, 0, 0], u[i, 0, 1])
+        _integrate(p, u[i], h, x0, theta_ref, scale, out[i], 1)
     return out
 
 
@@ -213,7 +208,7 @@ def integrate_held(packed: np.ndarray, x0: np.ndarray, commands: np.ndarray, sub
     """Zero-order hold: the states (n, 6) after each of n command intervals of ``substeps`` RK4 steps of h (s).
 
     ``commands`` (n, 2) are (u_flexor, u_extensor), each held over its interval, from state
-    ``x0`` (6,); ``packed`` is :meth:`Parameters.packed` (packed once by the caller: a
+    ``x0`` (6,); ``packed`` is :attr:`Plant.packed` (packed once by the caller: a
     stream integrator calls this for every batch of commands it receives).
     """
     commands = np.ascontiguousarray(commands, dtype=float).reshape(-1, 2)
@@ -239,80 +234,32 @@ def _muscle_outputs(p, states):
     return v, f, torque
 
 
-def muscle_outputs(params: Parameters, states: np.ndarray):
+def muscle_outputs(plant: Plant, states: np.ndarray):
     """(fiber_velocity (n, 2) m/s, tendon_force (n, 2) N, muscle_torque (n,) N m) of states (n, 6)."""
-    return _muscle_outputs(params.packed(), np.ascontiguousarray(states, dtype=float).reshape(-1, 6))
+    return _muscle_outputs(plant.packed, np.ascontiguousarray(states, dtype=float).reshape(-1, 6))
 
 
-def total_cost(params: Parameters, effort: float, tracking: float) -> float:
-    """J = mu J1 + (1 - mu) J2."""
-    mu = params.task.effort_weight
-    return mu * effort + (1.0 - mu) * tracking
+def simulate(plant: Plant, excitation: Excitation, start: State, t_end: float, dt_out: float | None = None,
+             reference: Reference | None = None) -> Trajectory:
+    """Simulate the finger driven by ``excitation`` from ``start`` for ``t_end`` s.
 
-
-def simulate(params: Parameters, excitation: Excitation, t_end: float | None = None,
-             theta0: float | None = None, omega0: float | None = None,
-             dt_out: float | None = None) -> Trajectory:
-    """Simulate the finger driven by ``excitation`` from the MODEL.md initial state.
-
-    ``t_end`` defaults to task.cycles / task.frequency (s); theta_d uses the task's
-    amplitude and frequency. ``dt_out`` (s) sets the output spacing (default: every step).
+    ``dt_out`` (s) sets the output spacing (default: every step); with ``reference`` the run
+    is also scored against that angle (``Trajectory.tracking``, J2).
     """
-    task = params.task
-    t_end = task.duration if t_end is None else float(t_end)
-    grid = TimeGrid.make(t_end, params.simulation.time_step, dt_out)
+    grid = TimeGrid.make(float(t_end), plant.simulation.time_step, dt_out)
     u = excitation.evaluate(grid.stage_times)
-    theta_d_steps = desired_angle(grid.stage_times[::2], task.amplitude, task.frequency)
-    x0 = initial_state(params, u[0], theta0, omega0)
-    p = params.packed()
+    steps = grid.stage_times[::2]
+    theta_ref = reference.angle(steps) if reference is not None else np.zeros(steps.size)
+    p = plant.packed
     states = np.empty((grid.n_steps // grid.stride + 1, 6))
-    j1, j2 = _integrate(p, u, grid.step, x0, theta_d_steps, task.amplitude, states, grid.stride)
+    j1, j2 = _integrate(p, u, grid.step, start.array, theta_ref, reference.scale if reference else 1.0, states,
+                        grid.stride)
     t = grid.output_times
     v, f, torque = _muscle_outputs(p, states)
     return Trajectory(
         t=t, theta=states[:, 0], omega=states[:, 1],
-        theta_desired=desired_angle(t, task.amplitude, task.frequency),
         excitation=u[:: 2 * grid.stride], activation=states[:, 2:4], fiber_length=states[:, 4:6],
-        fiber_velocity=v, tendon_force=f, muscle_torque=torque,
-        effort=j1, tracking=j2, cost=total_cost(params, j1, j2),
+        fiber_velocity=v, tendon_force=f, muscle_torque=torque, effort=j1,
+        theta_desired=reference.angle(t) if reference is not None else None,
+        tracking=j2 if reference is not None else None,
     )
-
-
-class BatchSimulator:
-    """Costs of many coefficient sets at one task, in one compiled parallel call.
-
-    The excitation basis on the stage grid is built once; each call maps (B, 2, 2K+1)
-    linear-form coefficients to (B,) arrays J1, J2 and J.
-    """
-
-    def __init__(self, params: Parameters, frequency: float | None = None):
-        task = params.task
-        self.params = params
-        self.frequency = task.frequency if frequency is None else float(frequency)
-        self.grid = TimeGrid.make(task.cycles / self.frequency, params.simulation.time_step)
-        self.basis = fourier_basis(self.frequency, self.grid.stage_times, task.fourier_order)
-        self.theta_d = desired_angle(self.grid.stage_times[::2], task.amplitude, self.frequency)
-        self.omega0 = 2.0 * math.pi * self.frequency * task.amplitude
-        self._p = params.packed()
-
-    def excitations(self, linear: np.ndarray) -> np.ndarray:
-        """(B, 2n+1, 2) excitations on the stage grid for (B, 2, 2K+1) linear coefficients."""
-        linear = np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1])
-        return np.ascontiguousarray(np.einsum("sk,bmk->bsm", self.basis, linear))
-
-    def states(self, linear: np.ndarray) -> np.ndarray:
-        """(B, n + 1, 6) states on the step grid for (B, 2, 2K+1) linear-form coefficients."""
-        return _batch_states(self._p, self.excitations(linear), self.grid.step, self.theta_d,
-                             self.params.task.amplitude, 0.0, self.omega0)
-
-    def costs(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(J1, J2, J) arrays for (B, 2, 2K+1) (or (B, 2(2K+1))) linear-form coefficients."""
-        linear = np.ascontiguousarray(np.asarray(linear, dtype=float).reshape(-1, 2, self.basis.shape[1]))
-        args = (self._p, self.basis, linear, self.grid.step, self.theta_d, self.params.task.amplitude, 0.0,
-                self.omega0)
-        if linear.shape[0] == 1:  # no thread pool for one set: waking it costs more than the run
-            j1, j2 = (np.array([v]) for v in _set_costs(*args[:2], linear[0], *args[3:]))
-        else:
-            res = _batch_costs(*args)
-            j1, j2 = res[:, 0], res[:, 1]
-        return j1, j2, total_cost(self.params, j1, j2)

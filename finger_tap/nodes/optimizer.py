@@ -1,23 +1,25 @@
 """``optimizer``: solves the optimal control problem and publishes the coefficients; live tracking cost.
 
-Parameters ``frequency`` (Hz), ``amplitude`` (rad) and ``effort_weight`` (mu) default to
-the model's ``task.*`` values. On start (``solve_on_start``) and whenever one of them is
-set (``ros2 param set /optimizer frequency 5.0``) a solve runs in a worker thread, so the
-executor keeps spinning; a newer request cancels the running one (``finger_tap.optim.Cancelled``).
-The result is written to ``output_file`` and published on the latched ``excitation_coefficients``.
+Parameters ``frequency`` (Hz), ``amplitude`` (rad) and ``effort_weight`` (mu) default to the
+model's ``task.*`` values. On start (``solve_on_start``) and whenever one of them is set
+(``ros2 param set /optimizer frequency 5.0``) a solve runs in a worker thread, so the executor
+keeps spinning; a newer request cancels the running one (``finger_tap.optim.Cancelled``). A
+value the task rejects is refused by the parameter service with the reason, and the running
+plan goes on. The result is published on the latched ``excitation_coefficients`` and written
+to ``output_file`` (default: a new file in this node's run directory under ``$ROS_HOME``).
 
-From ``joint_states``, ``desired_joint_states`` and ``muscle_states`` (same order as
-``joint_states``) it publishes ``tracking_cost`` (J1, J2, J) over the last ``cost_cycles``
-cycles (:class:`~finger_tap.ros.live_cost.LiveCost`) at ``cost_rate`` Hz of wall time. It takes
-those streams itself on that timer (:class:`~finger_tap.nodes.common.PolledCallbackGroup`): the
-executor does not wake for each of their samples, so a 1 kHz loop (or a lockstep run many
-times faster) costs this node little.
+From ``joint_states``, ``desired_joint_states`` and ``muscle_states`` it publishes
+``tracking_cost`` (J1, J2, J) over the last ``cost_cycles`` cycles of the set the generator
+plays (from ``excitation_schedule``), at ``cost_rate`` Hz of wall time; it takes those streams
+itself on that timer (:class:`~finger_tap.ros.polling.PolledCallbackGroup`), best effort.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
+import time
 from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
@@ -26,19 +28,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from finger_tap import contract
 from finger_tap.errors import InputError
-from finger_tap.model.excitation import save_coefficients
-from finger_tap.model.parameters import ParameterError, Parameters
-from finger_tap.nodes.common import (
-    LATCHED_QOS,
-    MONITOR_QOS,
-    FingerTapNode,
-    PolledCallbackGroup,
-    main_for,
-    take_waiting,
-)
+from finger_tap.loop.live_cost import LiveCost
+from finger_tap.model import Plant, save_coefficients
+from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
-from finger_tap.ros.live_cost import LiveCost
+from finger_tap.optim.task import Task, check_reachable
 from finger_tap.ros.messages import (
     MessageError,
     StampOrder,
@@ -46,10 +42,19 @@ from finger_tap.ros.messages import (
     cost_message,
     decode_joint_state,
     decode_muscle_states,
+    decode_schedule,
 )
+from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
+from finger_tap.ros.qos import MONITOR, offered
 
-#: Task parameters of this node -> the model's dotted names they override.
-TASK_PARAMETERS = {"frequency": "task.frequency", "amplitude": "task.amplitude", "effort_weight": "task.effort_weight"}
+#: Settable task fields of this node, with the range a solve accepts (tapping frequencies; rad; mu).
+TASK_PARAMETERS = {"frequency": (0.5, 20.0, "Hz"), "amplitude": (0.01, 1.5, "rad"), "effort_weight": (0.0, 1.0, "")}
+
+
+def run_directory(start: float | None = None) -> Path:
+    """This node's run directory: ``$ROS_HOME/finger_tap/optimizer/<start time>`` (ROS_HOME default ~/.ros)."""
+    home = Path(os.environ.get("ROS_HOME") or Path.home() / ".ros")
+    return home / "finger_tap" / "optimizer" / time.strftime("%Y%m%d-%H%M%S", time.localtime(start))
 
 
 class Optimizer(FingerTapNode):
@@ -57,35 +62,46 @@ class Optimizer(FingerTapNode):
 
     def __init__(self, **kwargs: object):
         super().__init__("optimizer", **kwargs)
-        for name, dotted in TASK_PARAMETERS.items():
-            self.declare(name, self.params.as_dict()[dotted], f"task override of {dotted}", read_only=False)
-        self.quick = bool(self.declare("quick", False, "use SolveSettings.quick() (smoke runs, tests)"))
-        self.output_file = str(self.declare("output_file", "coefficients.yaml", "coefficient YAML written after "
-                                            "each solve; '' writes none"))
-        self.cost_cycles = int(self.declare("cost_cycles", 3, "cycles of the live tracking_cost window"))
-        cost_rate = float(self.declare("cost_rate", 10.0, "tracking_cost messages per wall s, Hz"))
-        solve_on_start = bool(self.declare("solve_on_start", True, "solve once at start"))
-        if self.cost_cycles < 1 or not cost_rate > 0.0:
-            raise ParameterError("node 'optimizer': 'cost_cycles' must be >= 1 and 'cost_rate' > 0 Hz")
-        self.task = self._task_parameters({})
+        self.plant_: Plant = self.plant()
+        self.base_task: Task = self.task()
+        for name, (low, high, unit) in TASK_PARAMETERS.items():
+            self.declare(name, float(getattr(self.base_task, name)), f"task override of task.{name}, settable",
+                         read_only=False, unit=unit, low=low, high=high)
+        self.quick = self.declare("quick", False, "use SolveSettings.quick() (smoke runs, tests)")
+        output = self.declare("output_file", "", "coefficient YAML written after each solve (replaced by the next); "
+                              "'' writes each solve to a new file in the run directory under $ROS_HOME")
+        self.cost_cycles = self.declare("cost_cycles", 3, "cycles of the live tracking_cost window", low=1,
+                                        high=1000)
+        cost_rate = self.declare_rate("cost_rate", 10.0, "tracking_cost messages per wall s")
+        solve_on_start = self.declare("solve_on_start", True, "solve once at start")
+        self.parameters_done()
+        self.output_file = Path(output) if output else None
+        self.run_dir = run_directory()
+        self.task_ = self._requested({})
 
         self._lock = threading.Lock()
         self._cancel = threading.Event()
-        self._worker: threading.Thread | None = None
-        self.coefficients_pub = self.create_publisher(Float64MultiArray, "excitation_coefficients", LATCHED_QOS)
-        self.cost_pub = self.create_publisher(Float64MultiArray, "tracking_cost", 10)
+        self.coefficients_pub = self.create_publisher(Float64MultiArray, contract.EXCITATION_COEFFICIENTS.name,
+                                                      offered(contract.EXCITATION_COEFFICIENTS))
+        self.cost_pub = self.create_publisher(Float64MultiArray, contract.TRACKING_COST.name,
+                                              offered(contract.TRACKING_COST))
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._changed)
 
         self.live = LiveCost()
+        self.playing: Task | None = None  #: the task of the set the generator plays
         self._order = {"joint_states": StampOrder(), "desired_joint_states": StampOrder()}
         polled = PolledCallbackGroup()
-        self.joint_sub = self.create_subscription(JointState, "joint_states", self._add_joint, MONITOR_QOS,
-                                                  callback_group=polled)
-        self.desired_sub = self.create_subscription(JointState, "desired_joint_states", self._add_desired,
-                                                    MONITOR_QOS, callback_group=polled)
-        self.muscle_sub = self.create_subscription(Float64MultiArray, "muscle_states", self._add_muscle, MONITOR_QOS,
-                                                   callback_group=polled)
+        self.streams = [
+            self.create_subscription(JointState, contract.JOINT_STATES.name, self._add_joint, MONITOR,
+                                     callback_group=polled),
+            self.create_subscription(JointState, contract.DESIRED_JOINT_STATES.name, self._add_desired, MONITOR,
+                                     callback_group=polled),
+            self.create_subscription(Float64MultiArray, contract.MUSCLE_STATES.name, self._add_muscle, MONITOR,
+                                     callback_group=polled),
+        ]
+        self.create_subscription(Float64MultiArray, contract.EXCITATION_SCHEDULE.name, self._on_schedule,
+                                 offered(contract.EXCITATION_SCHEDULE))
         # wall time: in lockstep, simulated time runs many times faster than anyone reads the cost
         self.create_timer(1.0 / cost_rate, self.publish_cost, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if solve_on_start:
@@ -93,17 +109,25 @@ class Optimizer(FingerTapNode):
 
     # -- solving ---------------------------------------------------------------------------------
 
-    def _task_parameters(self, changes: dict[str, float]) -> Parameters:
-        """The model parameters with this node's task overrides (``changes`` first), validated."""
-        values = {name: changes.get(name, self.get_parameter(name).value) for name in TASK_PARAMETERS}
-        return self.params.replace(**{TASK_PARAMETERS[n]: v for n, v in values.items()})
+    def _requested(self, changes: dict[str, float]) -> Task:
+        """The task with this node's overrides (``changes`` first), validated with the plant."""
+        values = {name: float(changes.get(name, self.get_parameter(name).value)) for name in TASK_PARAMETERS}
+        task = self.base_task.replace(**values)
+        check_reachable(self.plant_, task, f"node '{self.get_name()}'")
+        return task
 
     def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Reject a task change the model would reject, with its reason."""
+        """Reject a task change the task would reject, with its reason; the running plan then goes on."""
         changes = {p.name: p.value for p in parameters if p.name in TASK_PARAMETERS}
         try:
-            self._task_parameters(changes)
+            for name, value in changes.items():
+                low, high, unit = TASK_PARAMETERS[name]
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
+                    raise InputError(f"'{name}' must be a number in [{low:g}, {high:g}] {unit}".rstrip()
+                                     + f", got {value!r}")
+            self._requested(changes)
         except InputError as exc:
+            self.get_logger().warning(f"refused: {exc}; the running plan goes on")
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
@@ -116,35 +140,56 @@ class Optimizer(FingerTapNode):
         with self._lock:
             self._cancel.set()
             self._cancel = cancel = threading.Event()
-            self.task = params = self._task_parameters({})
-            self._worker = threading.Thread(target=self._solve, args=(params, cancel), daemon=True,
-                                            name=f"solve {params.task.frequency:g} Hz")
-            self._worker.start()
-        self.get_logger().info(f"solving for {params.task.frequency:g} Hz, A = {params.task.amplitude:g} rad, "
-                               f"mu = {params.task.effort_weight:g}")
+            self.task_ = task = self._requested({})
+            threading.Thread(target=self._solve, args=(task, cancel), daemon=True,
+                             name=f"solve {task.frequency:g} Hz").start()
+        self.get_logger().info(f"solving for {task.frequency:g} Hz, A = {task.amplitude:g} rad, "
+                               f"mu = {task.effort_weight:g}")
 
-    def _solve(self, params: Parameters, cancel: threading.Event) -> None:
+    def _solve(self, task: Task, cancel: threading.Event) -> None:
         """Worker thread: one solve; publish and write unless superseded."""
         settings = SolveSettings.quick() if self.quick else None
         try:
-            solution = optimize(params, settings=settings, cancel=cancel,
+            solution = optimize(self.plant_, task, settings=settings, cancel=cancel,
                                 progress=lambda line: self.get_logger().info(line))
         except Cancelled:
             solution = None
         with self._lock:
             if solution is None or cancel.is_set():
-                self.get_logger().info(f"solve for {params.task.frequency:g} Hz superseded")
+                self.get_logger().info(f"solve for {task.frequency:g} Hz superseded")
                 return
-            self.coefficients_pub.publish(coefficients_message(solution.excitation, params.task.amplitude))
-            if self.output_file:
-                path = Path(self.output_file)
+            self.coefficients_pub.publish(coefficients_message(solution.excitation))
+            path = self._output_path(task)
+            try:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 save_coefficients(path, solution.excitation, solution.metrics())
-        self.get_logger().info(f"published {params.task.frequency:g} Hz coefficients: J = {solution.J:.6g} "
+                where = f", written to {path}"
+            except OSError as exc:
+                where = f"; could not write {path}: {exc.strerror}"
+        self.get_logger().info(f"published {task.frequency:g} Hz coefficients: J = {solution.J:.6g} "
                                f"(J1 {solution.J1:.4g}, J2 {solution.J2:.4g}) in {solution.solve_seconds:.1f} s"
-                               + (f", written to {self.output_file}" if self.output_file else ""))
+                               + where)
+
+    def _output_path(self, task: Task) -> Path:
+        """``output_file``, or a file of this solve's own in the run directory (never one already there)."""
+        if self.output_file is not None:
+            return self.output_file
+        path = self.run_dir / f"coefficients_{task.frequency:g}Hz.yaml"
+        k = 2
+        while path.exists():
+            path = self.run_dir / f"coefficients_{task.frequency:g}Hz_{k}.yaml"
+            k += 1
+        return path
 
     # -- live cost -------------------------------------------------------------------------------
+
+    def _on_schedule(self, msg: Float64MultiArray) -> None:
+        try:
+            playback = decode_schedule(msg)
+        except MessageError as exc:
+            self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
+            return
+        self.playing = self.base_task.matching(playback.excitation)
 
     def _joint_state(self, topic: str, msg: JointState) -> tuple[int, float] | None:
         try:
@@ -155,27 +200,27 @@ class Optimizer(FingerTapNode):
             return None
         return stamp, position
 
-    def _add_joint(self, msg: JointState) -> None:
+    def _add_joint(self, msg: JointState, info: dict | None = None) -> None:
         if (sample := self._joint_state("joint_states", msg)) is not None:
             self.live.joint.append(*sample)
 
-    def _add_desired(self, msg: JointState) -> None:
+    def _add_desired(self, msg: JointState, info: dict | None = None) -> None:
         if (sample := self._joint_state("desired_joint_states", msg)) is not None:
             self.live.desired.append(*sample)
 
-    def _add_muscle(self, msg: Float64MultiArray) -> None:
+    def _add_muscle(self, msg: Float64MultiArray, info: dict | None = None) -> None:
         try:
             activation = decode_muscle_states(msg)[:, 1]
         except MessageError as exc:
             self.rejections.reject("muscle_states", exc)
             return
-        self.live.effort.append(float(activation @ activation))
+        self.live.activation_square.append(float(activation @ activation))
 
     def publish_cost(self) -> None:
         """Timer: take the samples that came since the last tick; publish ``tracking_cost`` once a window is full."""
-        for subscription in (self.joint_sub, self.desired_sub, self.muscle_sub):
+        for subscription in self.streams:
             take_waiting(subscription, subscription.callback)
-        if (cost := self.live.cost(self.task, self.cost_cycles)) is not None:
+        if (cost := self.live.cost(self.playing or self.task_, self.cost_cycles)) is not None:
             self.cost_pub.publish(cost_message(*cost))
 
     def close(self) -> None:

@@ -35,23 +35,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from finger_tap import contract
 from finger_tap.errors import InputError
 from finger_tap.io.mcap_bag import DEFAULT_CHUNK_SIZE, BagWriter, QosOffer
 
-#: The finger_tap topic contract (issue 4), relative to the node's namespace except /clock.
-DEFAULT_TOPICS = (
-    "joint_states", "desired_joint_states", "muscle_excitation", "muscle_states",
-    "excitation_coefficients", "tracking_cost", "/clock",
-)
-#: Types of the contract topics (by last name component): subscribed at start, before any publisher
-#: appears; reliable, and latched for the coefficients.
-CONTRACT_TYPES = {
-    "joint_states": "sensor_msgs/msg/JointState", "desired_joint_states": "sensor_msgs/msg/JointState",
-    "muscle_excitation": "std_msgs/msg/Float64MultiArray", "muscle_states": "std_msgs/msg/Float64MultiArray",
-    "excitation_coefficients": "std_msgs/msg/Float64MultiArray", "tracking_cost": "std_msgs/msg/Float64MultiArray",
-    "clock": "rosgraph_msgs/msg/Clock",
-}
-LATCHED_TOPICS = frozenset({"excitation_coefficients"})
+#: The finger_tap topic contract, relative to the node's namespace except /clock.
+DEFAULT_TOPICS = tuple(t.name for t in contract.TOPICS)
 #: Consecutive 50 ms waits without a message that end the drain after SIGINT/SIGTERM.
 DRAIN_IDLE = 4
 
@@ -117,10 +106,10 @@ class Recorder(Node):
         self._subscribed: dict[str, tuple[str, bool, bool, Any]] = {}  # name -> (type, reliable, latched, sub)
         self._confirmed: set[str] = set()  # topics whose subscription matches the publishers' offers
         self.received: Counter[str] = Counter()
-        for name in self._wanted:
-            base = name.rsplit("/", 1)[-1]
-            if base in CONTRACT_TYPES:
-                self._subscribe(name, CONTRACT_TYPES[base], True, base in LATCHED_TOPICS)
+        for name in self._wanted:  # the contract's topics at once, before any publisher appears
+            topic = contract.BY_BASE.get(name.rsplit("/", 1)[-1])
+            if topic is not None:
+                self._subscribe(name, topic.type, True, topic.latched)
         # Discovery runs on the steady clock: under use_sim_time there may be no /clock yet.
         self._discovery = self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.live is not None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from finger_tap.model import Parameters
+from finger_tap.model import Plant
 from finger_tap.model.muscle import activation_rate
 
 #: Integration steps per excitation period, cycles simulated, cycles discarded as transient.
@@ -41,12 +41,12 @@ class OperatingPointResponse:
         return 20.0 * np.log10(self.gain)
 
     @property
-    def bandwidth_3db_hz(self) -> float:
-        """Lowest frequency where the gain falls to -3 dB (log-linear interpolation), Hz; NaN if never."""
+    def bandwidth_3db_hz(self) -> float | None:
+        """Lowest frequency where the gain falls to -3 dB (log-linear interpolation), Hz; None if not in range."""
         db = self.gain_db
         below = np.flatnonzero(db <= -3.0)
         if below.size == 0 or below[0] == 0:
-            return float("nan")
+            return None
         i = below[0]
         lf = np.log(self.frequencies[i - 1 : i + 1])
         return float(np.exp(np.interp(-3.0, db[i - 1 : i + 1][::-1], lf[::-1])))
@@ -78,9 +78,9 @@ def _activation_run(c, amplitude, frequency, t_act, t_deact, a_min, steps_per_cy
     return a
 
 
-def response(params: Parameters, c: float, A: float, frequencies: np.ndarray) -> OperatingPointResponse:
+def response(plant: Plant, c: float, A: float, frequencies: np.ndarray) -> OperatingPointResponse:
     """Steady-state gain and phase at each frequency (Hz) for u = c + A sin(2 pi f t)."""
-    m = params.muscle
+    m = plant.muscle
     gains, phases = [], []
     for f in np.asarray(frequencies, dtype=float):
         a = _activation_run(c, A, f, m.activation_time_constant, m.deactivation_time_constant,

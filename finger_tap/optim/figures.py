@@ -1,10 +1,9 @@
-"""The study's figures (matplotlib, Agg backend, PNG), drawn from study.json records."""
+"""The study's figures (matplotlib, Agg backend, PNG), drawn from the study's case records."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -12,24 +11,27 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from finger_tap.model import Parameters
+from finger_tap.model import Plant, Trajectory
 from finger_tap.optim.activation_response import OperatingPointResponse
-from finger_tap.optim.case_metrics import last_period, record_excitation, resimulate
+from finger_tap.optim.case_metrics import last_period, resimulate
 from finger_tap.optim.force_surface import ForceSurface
+from finger_tap.optim.records import CaseRecord
 from finger_tap.optim.study import Case
+from finger_tap.optim.task import Task
 
 MUSCLE_COLOURS = {"flexor": "tab:red", "extensor": "tab:blue"}
 
 
-def _trajectory(base: Parameters, record: dict[str, Any]):
-    case = Case("figure", record["frequency"], record["amplitude"], record["mass_scale"], record["specific_tension"])
-    return resimulate(case.parameters(base), record_excitation(record))
+def case_trajectory(plant: Plant, task: Task, record: CaseRecord) -> tuple[Trajectory, Task]:
+    """The re-simulated optimum of a record, on its case's plant and task, and that task."""
+    plant, task = Case.of("figure", record).problem(plant, task)
+    return resimulate(plant, task, record.excitation()), task
 
 
-def _case_axes(axes: Sequence[plt.Axes], base: Parameters, record: dict[str, Any], label: str = "") -> None:
+def _case_axes(axes: Sequence[plt.Axes], plant: Plant, task: Task, record: CaseRecord, label: str = "") -> None:
     """theta_d vs theta (all cycles); u and a per muscle; forces (last period) on three axes."""
-    tr = _trajectory(base, record)
-    last = last_period(tr, record["frequency"])
+    tr, _ = case_trajectory(plant, task, record)
+    last = last_period(tr, record.frequency)
     t1 = tr.t[last] - tr.t[last][0]
     axes[0].plot(tr.t, np.degrees(tr.theta_desired), "k--", lw=1, label="theta_d" if not label else None)
     axes[0].plot(tr.t, np.degrees(tr.theta), lw=1.5, label=f"theta {label}".strip())
@@ -48,11 +50,11 @@ def _case_axes(axes: Sequence[plt.Axes], base: Parameters, record: dict[str, Any
         ax.grid(alpha=0.3)
 
 
-def figure_case(base: Parameters, record: dict[str, Any], path: Path) -> None:
+def figure_case(plant: Plant, task: Task, record: CaseRecord, path: Path) -> None:
     """The paper's Fig. 2 row for one frequency."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
-    _case_axes(axes, base, record)
-    axes[0].set_title(f"{record['frequency']:g} Hz: rms error {record['rms_error_deg']:.2f} deg")
+    _case_axes(axes, plant, task, record)
+    axes[0].set_title(f"{record.frequency:g} Hz: rms error {record.rms_error_deg:.2f} deg")
     axes[1].set_title("excitation (thin), activation (thick), last period")
     axes[2].set_title("tendon force, last period")
     axes[0].legend(fontsize=7)
@@ -62,11 +64,11 @@ def figure_case(base: Parameters, record: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def figure_mass(base: Parameters, full: dict[str, Any], half: dict[str, Any], path: Path) -> None:
+def figure_mass(plant: Plant, task: Task, full: CaseRecord, half: CaseRecord, path: Path) -> None:
     """2 Hz with full and 50 % finger mass and inertia, overlaid."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    _case_axes(axes, base, full, "(100 % mass)")
-    _case_axes(axes, base, half, "(50 % mass)")
+    _case_axes(axes, plant, task, full, "(100 % mass)")
+    _case_axes(axes, plant, task, half, "(50 % mass)")
     axes[0].set_title("2 Hz: 100 % vs 50 % finger mass and inertia")
     for ax in axes:
         ax.legend(fontsize=6)
@@ -75,16 +77,16 @@ def figure_mass(base: Parameters, full: dict[str, Any], half: dict[str, Any], pa
     plt.close(fig)
 
 
-def figure_costs(sweep: Sequence[dict[str, Any]], small: Sequence[dict[str, Any]], path: Path) -> None:
+def figure_costs(sweep: Sequence[CaseRecord], small: Sequence[CaseRecord], path: Path) -> None:
     """Fig. 4: J1, J2, J (log) and the tracking share against frequency, small amplitude overlaid."""
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4))
     for records, style, tag in ((sweep, "-o", "A = 0.31"), (small, "--s", "A = 25 %")):
         if not records:
             continue
-        f = [r["frequency"] for r in records]
+        f = [r.frequency for r in records]
         for key, colour in (("J1", "tab:green"), ("J2", "tab:red"), ("J", "k")):
-            ax.semilogy(f, [r[key] for r in records], style, color=colour, ms=4, label=f"{key} ({tag})")
-        ax2.plot(f, [r["tracking_share"] for r in records], style, ms=4, label=tag)
+            ax.semilogy(f, [getattr(r, key) for r in records], style, color=colour, ms=4, label=f"{key} ({tag})")
+        ax2.plot(f, [r.tracking_share for r in records], style, ms=4, label=tag)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("cost")
     ax.legend(fontsize=7, ncol=2)
@@ -103,7 +105,8 @@ def figure_frequency_response(responses: Sequence[OperatingPointResponse], path:
     """Fig. 5: gain (dB) and phase of activation against excitation."""
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4))
     for r in responses:
-        label = f"c = {r.c:g}, A = {r.A:g} (-3 dB at {r.bandwidth_3db_hz:.2f} Hz)"
+        bandwidth = "none in range" if r.bandwidth_3db_hz is None else f"{r.bandwidth_3db_hz:.2f} Hz"
+        label = f"c = {r.c:g}, A = {r.A:g} (-3 dB: {bandwidth})"
         ax.plot(r.frequencies, r.gain_db, label=label)
         ax2.plot(r.frequencies, r.phase_deg, label=f"c = {r.c:g}, A = {r.A:g}")
     ax.axhline(-3.0, color="grey", ls="--", lw=1)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from finger_tap.model import Parameters
+from finger_tap.model import Plant
 from finger_tap.model.muscle import active_force_length, fiber_velocity, passive_force_length
 
 
@@ -50,10 +50,10 @@ def _surface(lengths, velocities, a, gamma, k_pe, eps0m, denom, af, flen):
     return active, total
 
 
-def force_surface(params: Parameters, activation: float = 1.0, lengths: np.ndarray | None = None,
+def force_surface(plant: Plant, activation: float = 1.0, lengths: np.ndarray | None = None,
                   velocities: np.ndarray | None = None) -> ForceSurface:
     """The surface at ``activation`` on normalized lengths (default 0.5-1.6) and velocities (default -1 to 1)."""
-    m = params.muscle
+    m = plant.muscle
     lengths = np.linspace(0.5, 1.6, 45) if lengths is None else np.asarray(lengths, dtype=float)
     velocities = np.linspace(-1.0, 1.0, 41) if velocities is None else np.asarray(velocities, dtype=float)
     active, total = _surface(lengths, velocities, float(activation), m.active_shape, m.passive_shape,

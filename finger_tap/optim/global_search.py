@@ -53,7 +53,7 @@ def cma_search(objective: Objective, origin: np.ndarray, *, evaluations: int, se
 
     ``evaluations`` simulations at most; ``seed`` fixes the sampling.
     """
-    order = objective.params.task.fourier_order
+    order = objective.task.fourier_order
     linear = np.asarray(origin, dtype=float).reshape(2, -1)
     es = cma.CMAEvolutionStrategy(START, STEP, {
         "seed": seed + 1,  # cma reads 0 as "seed from the clock"

@@ -16,46 +16,46 @@ import math
 import numpy as np
 from numba import njit
 
-from finger_tap.model import Excitation, Parameters
+from finger_tap.model import Excitation, Plant
 from finger_tap.model import layout as L
 from finger_tap.model.excitation import fourier_basis
 from finger_tap.model.muscle import active_force_length, fiber_velocity, passive_force_length
 from finger_tap.optim.feasibility import repair
+from finger_tap.optim.task import Task
 
 #: Samples per period of the inverse-dynamics signals.
 SAMPLES = 512
 
 
-def feedforward_guess(params: Parameters) -> Excitation:
-    """The inverse-dynamics excitation of ``params.task``, feasible, in linear form inside an Excitation."""
-    task = params.task
+def feedforward_guess(plant: Plant, task: Task) -> Excitation:
+    """The inverse-dynamics excitation of ``task``, feasible, in linear form inside an Excitation."""
     f = task.frequency
     w = 2.0 * math.pi * f
     t = np.arange(SAMPLES) / (SAMPLES * f)
-    theta = task.amplitude * np.sin(w * t)
+    theta = task.desired_angle(t)
     theta_ddot = -w * w * theta
-    fg = params.finger
+    fg = plant.finger
     torque = fg.inertia * theta_ddot - fg.mass * fg.gravity * fg.com_distance * np.cos(theta)
     # Torque beyond what the idle forces a_min F_max already give, sent to one muscle by its sign.
-    idle_f = params.muscle.minimum_activation * params.flexor.max_isometric_force
-    idle_e = params.muscle.minimum_activation * params.extensor.max_isometric_force
-    r_f, r_e = params.flexor.moment_arm, params.extensor.moment_arm
+    idle_f = plant.muscle.minimum_activation * plant.flexor.max_isometric_force
+    idle_e = plant.muscle.minimum_activation * plant.extensor.max_isometric_force
+    r_f, r_e = plant.flexor.moment_arm, plant.extensor.moment_arm
     net = torque - r_f * idle_f + r_e * idle_e
     force_f = idle_f + np.maximum(net, 0.0) / r_f
     force_e = idle_e + np.maximum(-net, 0.0) / r_e
     excitation = np.column_stack([
-        _excitation(params, L.FLEXOR, force_f, theta, t),
-        _excitation(params, L.EXTENSOR, force_e, theta, t),
+        _excitation(plant, L.FLEXOR, force_f, theta, t),
+        _excitation(plant, L.EXTENSOR, force_e, theta, t),
     ])
     basis = fourier_basis(f, t, task.fourier_order)
     linear, *_ = np.linalg.lstsq(basis, excitation, rcond=None)
-    return Excitation.from_linear(f, repair(linear.T, task.fourier_order, params.muscle.minimum_activation),
+    return Excitation.from_linear(f, repair(linear.T, task.fourier_order, plant.muscle.minimum_activation),
                                   task.amplitude)
 
 
-def _excitation(params: Parameters, base: int, force: np.ndarray, theta: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _excitation(plant: Plant, base: int, force: np.ndarray, theta: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Excitation u(t) that makes one muscle deliver ``force`` (N) along the path of ``theta`` (rad)."""
-    p = params.packed()
+    p = plant.packed
     f_t = force / p[base + L.F_MAX]
     strain = _tendon_strain(f_t, p[L.EPS_TOE], p[L.K_LIN])
     l_mt = p[base + L.L_MT0] + p[base + L.PATH_SIGN] * p[base + L.MOMENT_ARM] * theta

@@ -8,7 +8,7 @@ the sum of squares of the residual vector
     r = [sqrt(mu w) a_f, sqrt(mu w) a_e, sqrt((1 - mu) w) (theta - theta_d) / A],
 
 w the trapezoid weights over N tau_d. Costs come from the compiled
-:class:`~finger_tap.model.BatchSimulator`; residuals from the same compiled RK4
+:class:`~finger_tap.optim.batch.BatchSimulator`; residuals from the same compiled RK4
 integrator, all members of a batch in parallel, so a finite-difference Jacobian or
 gradient is one batch of 2K + 2 (forward) or 4K + 3 (central) simulations.
 """
@@ -19,7 +19,9 @@ import threading
 
 import numpy as np
 
-from finger_tap.model import BatchSimulator, Parameters
+from finger_tap.model import Plant
+from finger_tap.optim.batch import BatchSimulator
+from finger_tap.optim.task import Task
 
 #: Finite-difference step on the coefficients (u is O(1); J is smooth at the fixed RK4 step).
 FD_STEP = 1e-6
@@ -32,21 +34,22 @@ class Cancelled(Exception):  # noqa: N818 (the name is the public contract)
 class Objective:
     """J, J1, J2, residuals and derivatives of one task; counts simulations, honours a cancel event."""
 
-    def __init__(self, params: Parameters, cancel: threading.Event | None = None):
-        self.params = params
-        self.simulator = BatchSimulator(params)
-        self.n_coefficients = params.task.n_coefficients
+    def __init__(self, plant: Plant, task: Task, cancel: threading.Event | None = None):
+        self.plant = plant
+        self.task = task
+        self.simulator = BatchSimulator(plant, task)
+        self.n_coefficients = task.n_coefficients
         self.size = 2 * self.n_coefficients
         self.cancel = cancel
         self.simulations = 0
         #: Lowest excitation the optimizer uses: a_min (below it u acts as a_min; see feasibility).
-        self.lower = params.muscle.minimum_activation
+        self.lower = plant.muscle.minimum_activation
         grid = self.simulator.grid
         weights = np.full(grid.n_steps + 1, grid.step / grid.t_end)
         weights[[0, -1]] *= 0.5
-        mu = params.task.effort_weight
+        mu = task.effort_weight
         self._effort_weight = np.sqrt(mu * weights)
-        self._tracking_weight = np.sqrt((1.0 - mu) * weights) / params.task.amplitude
+        self._tracking_weight = np.sqrt((1.0 - mu) * weights) / task.amplitude
 
     def _count(self, x: np.ndarray) -> np.ndarray:
         if self.cancel is not None and self.cancel.is_set():

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from finger_tap.model import Plant
+from finger_tap.optim.criteria import saturated
+from finger_tap.optim.records import GROUPS, CaseRecord, CriterionValue, StudyResults
 
 #: The explanations that follow the tables (the modelling choices behind the differences).
 NOTES = """\
@@ -50,145 +55,185 @@ the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) 
   solve_seconds are the wall times of the machine that ran the study, with whatever else it ran.
 """
 
-CASE_COLUMNS = ("frequency", "J", "J1", "J2", "tracking_share", "max_u_flexor", "max_u_extensor",
-                "mean_a_flexor", "mean_a_extensor", "max_fiber_speed", "rms_error_deg", "amplitude_ratio",
-                "constraint_violation", "solve_seconds", "starts", "J_spread")
+
+@dataclass(frozen=True)
+class Claim:
+    """One row of the claim table: what the paper says, what finger_tap finds, and the verdict."""
+
+    claim: str
+    paper: str
+    finding: str
+    verdict: str
 
 
 def _fmt(v: Any) -> str:
     if v is None:
         return "none"
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else f"{v:.4g}"
+        return f"{v:.4g}"
     return str(v)
 
 
-def _limit(entry: dict[str, Any], suffix: str) -> str:
+def _limit(entry: CriterionValue, small: bool = False) -> str:
     """A criterion's value, as ">= f" when it is only the sweep's end."""
-    value = _fmt(entry[f"value{suffix}"])
-    return f">= {value}" if entry.get(f"at_sweep_end{suffix}") else value
+    value = _fmt(entry.value_small_amplitude if small else entry.value)
+    return f">= {value}" if (entry.at_sweep_end_small_amplitude if small else entry.at_sweep_end) else value
 
 
-def _table(records: list[dict[str, Any]], columns: tuple[str, ...] = CASE_COLUMNS) -> str:
+def _table(records: list[CaseRecord], columns: tuple[str, ...] = CaseRecord.COLUMNS) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in records]
+    lines += ["| " + " | ".join(_fmt(getattr(r, c)) for c in columns) + " |" for r in records]
     return "\n".join(lines)
 
 
-def _at(records: list[dict[str, Any]], frequency: float) -> dict[str, Any] | None:
-    return next((r for r in records if math.isclose(r["frequency"], frequency)), None)
+def _criteria_text(results: StudyResults, small: bool = False) -> str:
+    return ", ".join(f"{k}: {_limit(v, small)} Hz" for k, v in results.max_tapping_frequency.items())
 
 
-def claims(doc: dict[str, Any]) -> list[tuple[str, str, str, str]]:
-    """(claim, paper, finger_tap, verdict) rows, computed from the study document."""
-    sweep, small = doc["sweep"], doc["small_amplitude"]
-    mtf = doc["max_tapping_frequency"]
-    rows: list[tuple[str, str, str, str]] = []
-    values = ", ".join(f"{k}: {_limit(v, '')} Hz" for k, v in mtf.items())
-    first_sat = next((r["frequency"] for r in sweep if r["max_u_extensor"] >= 0.995), None)
-    unsat = mtf["unsaturated_excitation"]["value"]
-    rows.append(("Maximum tapping frequency", "about 6 Hz (experiments 6.25-6.6 Hz)", values,
-                 "agrees" if unsat is not None and 5.5 <= unsat <= 6.5 else "differs"))
-    rows.append(("Extensor saturates (u_ext = 1)", "at about 6.5 Hz",
-                 f"first sweep frequency with max u_ext >= 0.995: {_fmt(first_sat)} Hz",
-                 "agrees" if first_sat is not None and 6.0 <= first_sat <= 7.0 else "differs"))
-    knee = mtf["j2_knee"]["value"]
-    rows.append(("Tracking worsens faster beyond saturation", "slope change of log J2 after 6-6.5 Hz",
-                 f"knee of log10 J2 at {_fmt(knee)} Hz", "agrees" if knee is not None and 5.5 <= knee <= 7.0
-                 else "differs"))
-    r2 = _at(sweep, 2.0)
-    if r2 is not None:
-        ratio = r2["mean_a_extensor"] / max(r2["mean_a_flexor"], 1e-12)
-        rows.append(("2 Hz: extensor does most of the work, flexor nearly silent", "qualitative",
-                     f"rms error {r2['rms_error_deg']:.3f} deg; mean a_ext {r2['mean_a_extensor']:.4f} vs a_flex "
-                     f"{r2['mean_a_flexor']:.4f} (x{ratio:.1f}); max u_flex {r2['max_u_flexor']:.3f}",
-                     "agrees" if ratio > 2 else "differs"))
-    if doc["mass_50"] and r2 is not None:
-        m = doc["mass_50"][0]
-        rows.append(("50 % mass and inertia at 2 Hz", "tracking as good, excitations roughly half",
-                     f"rms error {m['rms_error_deg']:.3f} vs {r2['rms_error_deg']:.3f} deg; max u_ext "
-                     f"{m['max_u_extensor']:.3f} vs {r2['max_u_extensor']:.3f} "
-                     f"(x{m['max_u_extensor'] / r2['max_u_extensor']:.2f}); mean a_ext x"
-                     f"{m['mean_a_extensor'] / r2['mean_a_extensor']:.2f}",
-                     "agrees" if 0.35 <= m["max_u_extensor"] / r2["max_u_extensor"] <= 0.7 else "differs"))
-    op = next((p for p in doc["frequency_response"]["operating_points"] if p["c"] == 0.5 and p["A"] == 0.5), None)
-    if op is not None:
-        ok = abs(op["bandwidth_3db_hz"] - 4.5) < 0.5 and abs(op["attenuation_6hz_db"] - 4.0) < 0.5
-        rows.append(("Activation dynamics: low-pass, -3 dB near 4.5 Hz, 4 dB (63 %) at 6 Hz", "4.5 Hz, 4 dB",
-                     f"c = 0.5, A = 0.5: {op['bandwidth_3db_hz']:.2f} Hz, {op['attenuation_6hz_db']:.2f} dB "
-                     f"({10 ** (-op['attenuation_6hz_db'] / 20):.0%}); other operating points: "
-                     + "; ".join(f"c={p['c']:g} A={p['A']:g}: {p['bandwidth_3db_hz']:.2f} Hz"
-                                 for p in doc["frequency_response"]["operating_points"] if p is not op),
-                     "agrees" if ok else "differs"))
-    r6 = _at(sweep, 6.0)
-    if r6 is not None:
-        speed = r6["max_fiber_speed"]
-        rows.append(("Fibre shortening speed at about 6 Hz", "up to 117 mm/s (0.66 L_opt/s)",
-                     f"max fibre speed {speed * 1e3:.0f} mm/s ({speed / 0.178:.2f} L_opt/s)",
-                     "agrees" if 0.08 <= speed <= 0.16 else "differs"))
-    if small:
-        track = mtf["tracking_error"]
-        higher = (track["value_small_amplitude"] or 0) > (track["value"] or 0) or (
-            track["at_sweep_end_small_amplitude"] and small[-1]["frequency"] > sweep[-1]["frequency"])
-        top = small[-1]
-        if track["at_sweep_end_small_amplitude"]:
-            limit = f"no limit found up to {top['frequency']:g} Hz"
-        elif track["value_small_amplitude"] is None:
-            limit = f"tracking fails from {small[0]['frequency']:g} Hz"
-        else:
-            limit = f"limit {track['value_small_amplitude']:g} Hz"
-        rows.append(("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
-                     "about 7.5 Hz, co-contraction",
-                     "; ".join(f"{k}: {_limit(v, '_small_amplitude')} Hz" for k, v in mtf.items())
-                     + f"; at {top['frequency']:g} Hz: rms {top['rms_error_deg']:.2f} deg, max u flex "
-                     f"{top['max_u_flexor']:.2f}, ext {top['max_u_extensor']:.2f}, mean a flex "
-                     f"{top['mean_a_flexor']:.3f}, ext {top['mean_a_extensor']:.3f}",
-                     ("higher frequencies: agrees; " if higher else "higher frequencies: differs; ")
-                     + f"{limit} (paper about 7.5 Hz)"))
-    tension = doc["specific_tension"]
-    if tension:
-        text = "; ".join(f"{r['frequency']:g} Hz, {r['specific_tension']:g} N/cm^2: J2 {r['J2']:.3g}, rms "
-                         f"{r['rms_error_deg']:.2f} deg, max u_ext {r['max_u_extensor']:.2f}" for r in tension)
-        saturated = {(r["frequency"], r["specific_tension"]): r["max_u_extensor"] >= 0.995 for r in tension}
-        flips = sorted({f for f, _ in saturated if len({v for (g, _), v in saturated.items() if g == f}) > 1})
-        falls = all(
-            np.all(np.diff([r["J2"] for r in sorted(tension, key=lambda r: r["specific_tension"])
-                            if r["frequency"] == f]) < 0) for f in {r["frequency"] for r in tension})
-        verdict = ("agrees: " + (f"at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates "
-                                 "depends on the tension; " if flips else "")
-                   + ("J2 falls as the tension rises" if falls else "J2 not monotone in the tension"))
-        rows.append(("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
-                     verdict))
-    return rows
+def claim_maximum_frequency(results: StudyResults, plant: Plant) -> Claim:
+    unsat = results.max_tapping_frequency["unsaturated_excitation"].value
+    return Claim("Maximum tapping frequency", "about 6 Hz (experiments 6.25-6.6 Hz)", _criteria_text(results),
+                 "agrees" if unsat is not None and 5.5 <= unsat <= 6.5 else "differs")
 
 
-def write_report(doc: dict[str, Any], figures: dict[str, str], path: Path) -> None:
-    """Write REPORT.md from the study document and the figure file names (relative to the report)."""
+def claim_extensor_saturates(results: StudyResults, plant: Plant) -> Claim:
+    first = next((r.frequency for r in results.cases["sweep"] if saturated(r.max_u_extensor)), None)
+    return Claim("Extensor saturates (u_ext = 1)", "at about 6.5 Hz",
+                 f"first sweep frequency with saturated max u_ext: {_fmt(first)} Hz",
+                 "agrees" if first is not None and 6.0 <= first <= 7.0 else "differs")
+
+
+def claim_tracking_knee(results: StudyResults, plant: Plant) -> Claim:
+    knee = results.max_tapping_frequency["j2_knee"].value
+    return Claim("Tracking worsens faster beyond saturation", "slope change of log J2 after 6-6.5 Hz",
+                 f"knee of log10 J2 at {_fmt(knee)} Hz",
+                 "agrees" if knee is not None and 5.5 <= knee <= 7.0 else "differs")
+
+
+def claim_two_hertz(results: StudyResults, plant: Plant) -> Claim | None:
+    r2 = results.at("sweep", 2.0)
+    if r2 is None:
+        return None
+    ratio = r2.mean_a_extensor / max(r2.mean_a_flexor, 1e-12)
+    return Claim("2 Hz: extensor does most of the work, flexor nearly silent", "qualitative",
+                 f"rms error {r2.rms_error_deg:.3f} deg; mean a_ext {r2.mean_a_extensor:.4f} vs a_flex "
+                 f"{r2.mean_a_flexor:.4f} (x{ratio:.1f}); max u_flex {r2.max_u_flexor:.3f}",
+                 "agrees" if ratio > 2 else "differs")
+
+
+def claim_half_mass(results: StudyResults, plant: Plant) -> Claim | None:
+    r2 = results.at("sweep", 2.0)
+    if not results.cases["mass_50"] or r2 is None:
+        return None
+    m = results.cases["mass_50"][0]
+    ratio = m.max_u_extensor / r2.max_u_extensor
+    return Claim("50 % mass and inertia at 2 Hz", "tracking as good, excitations roughly half",
+                 f"rms error {m.rms_error_deg:.3f} vs {r2.rms_error_deg:.3f} deg; max u_ext {m.max_u_extensor:.3f} "
+                 f"vs {r2.max_u_extensor:.3f} (x{ratio:.2f}); mean a_ext x{m.mean_a_extensor / r2.mean_a_extensor:.2f}",
+                 "agrees" if 0.35 <= ratio <= 0.7 else "differs")
+
+
+def claim_activation_response(results: StudyResults, plant: Plant) -> Claim | None:
+    points = results.frequency_response
+    op = next((p for p in points if p.c == 0.5 and p.A == 0.5), None)
+    if op is None or op.bandwidth_3db_hz is None:
+        return None
+    ok = abs(op.bandwidth_3db_hz - 4.5) < 0.5 and abs(op.attenuation_6hz_db - 4.0) < 0.5
+    others = "; ".join(f"c={p.c:g} A={p.A:g}: {_fmt(p.bandwidth_3db_hz)} Hz" for p in points if p is not op)
+    return Claim("Activation dynamics: low-pass, -3 dB near 4.5 Hz, 4 dB (63 %) at 6 Hz", "4.5 Hz, 4 dB",
+                 f"c = 0.5, A = 0.5: {op.bandwidth_3db_hz:.2f} Hz, {op.attenuation_6hz_db:.2f} dB "
+                 f"({10 ** (-op.attenuation_6hz_db / 20):.0%}); other operating points: {others}",
+                 "agrees" if ok else "differs")
+
+
+def claim_fiber_speed(results: StudyResults, plant: Plant) -> Claim | None:
+    r6 = results.at("sweep", 6.0)
+    if r6 is None:
+        return None
+    speed = r6.max_fiber_speed
+    return Claim("Fibre shortening speed at about 6 Hz", "up to 117 mm/s (0.66 L_opt/s)",
+                 f"max fibre speed {speed * 1e3:.0f} mm/s ({speed / plant.flexor.optimal_fiber_length:.2f} L_opt/s)",
+                 "agrees" if 0.08 <= speed <= 0.16 else "differs")
+
+
+def claim_small_amplitude(results: StudyResults, plant: Plant) -> Claim | None:
+    sweep, small = results.cases["sweep"], results.cases["small_amplitude"]
+    if not small:
+        return None
+    track = results.max_tapping_frequency["tracking_error"]
+    higher = (track.value_small_amplitude or 0) > (track.value or 0) or (
+        track.at_sweep_end_small_amplitude and small[-1].frequency > sweep[-1].frequency)
+    top = small[-1]
+    if track.at_sweep_end_small_amplitude:
+        limit = f"no limit found up to {top.frequency:g} Hz"
+    elif track.value_small_amplitude is None:
+        limit = f"tracking fails from {small[0].frequency:g} Hz"
+    else:
+        limit = f"limit {track.value_small_amplitude:g} Hz"
+    return Claim("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
+                 "about 7.5 Hz, co-contraction",
+                 _criteria_text(results, small=True)
+                 + f"; at {top.frequency:g} Hz: rms {top.rms_error_deg:.2f} deg, max u flex {top.max_u_flexor:.2f}, "
+                 f"ext {top.max_u_extensor:.2f}, mean a flex {top.mean_a_flexor:.3f}, ext {top.mean_a_extensor:.3f}",
+                 ("higher frequencies: agrees; " if higher else "higher frequencies: differs; ")
+                 + f"{limit} (paper about 7.5 Hz)")
+
+
+def claim_specific_tension(results: StudyResults, plant: Plant) -> Claim | None:
+    tension = results.cases["specific_tension"]
+    if not tension:
+        return None
+    text = "; ".join(f"{r.frequency:g} Hz, {r.specific_tension:g} N/cm^2: J2 {r.J2:.3g}, rms "
+                     f"{r.rms_error_deg:.2f} deg, max u_ext {r.max_u_extensor:.2f}" for r in tension)
+    state = {(r.frequency, r.specific_tension): saturated(r.max_u_extensor) for r in tension}
+    flips = sorted({f for f, _ in state if len({v for (g, _), v in state.items() if g == f}) > 1})
+    falls = all(np.all(np.diff([r.J2 for r in sorted(tension, key=lambda r: r.specific_tension)
+                                if r.frequency == f]) < 0) for f in {r.frequency for r in tension})
+    verdict = ("agrees: " + (f"at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates "
+                             "depends on the tension; " if flips else "")
+               + ("J2 falls as the tension rises" if falls else "J2 not monotone in the tension"))
+    return Claim("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text, verdict)
+
+
+#: The claim rows, in table order; each returns None when the study lacks its cases.
+CLAIMS: tuple[Callable[[StudyResults, Plant], Claim | None], ...] = (
+    claim_maximum_frequency, claim_extensor_saturates, claim_tracking_knee, claim_two_hertz, claim_half_mass,
+    claim_activation_response, claim_fiber_speed, claim_small_amplitude, claim_specific_tension,
+)
+
+
+def claims(results: StudyResults, plant: Plant) -> list[Claim]:
+    """The claim table, computed from the study results."""
+    return [row for claim in CLAIMS if (row := claim(results, plant)) is not None]
+
+
+def write_report(results: StudyResults, plant: Plant, figures: dict[str, str], path: Path) -> None:
+    """Write REPORT.md from the study results and the figure file names (relative to the report)."""
     out = ["# finger_tap study report", "",
            "Generated by `finger-tap study` from `study.json`; every number below is recomputed from that file. "
            "Model and task: MODEL.md (Thelen 2003 muscles as in OpenSim 4.6, constant moment arms, "
            "tendon slack 0.15 m, fibre at optimal length at theta = 0, three cycles from theta_d(0) with "
            "a = u(0) and static fibres).", ""]
-    plan = doc["plan"]
+    plan = results.plan
     out += [f"Plan: sweep {plan['frequencies'][0]:g}-{plan['frequencies'][-1]:g} Hz "
             f"({len(plan['frequencies'])} frequencies), quick = {plan['quick']}, seed {plan['seed']}.", ""]
     out += ["## Claims of the paper against finger_tap", "",
             "| claim | paper | finger_tap | verdict |", "|---|---|---|---|"]
-    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in claims(doc)]
+    out += [f"| {c.claim} | {c.paper} | {c.finding} | {c.verdict} |" for c in claims(results, plant)]
     out += ["", "## Maximum tapping frequency", "", "| criterion | definition | A = 0.31 rad | A = 25 % |",
             "|---|---|---|---|"]
-    out += [f"| {k} | {v['definition']} | {_limit(v, '')} | {_limit(v, '_small_amplitude')} |"
-            for k, v in doc["max_tapping_frequency"].items()]
+    out += [f"| {k} | {v.definition} | {_limit(v)} | {_limit(v, small=True)} |"
+            for k, v in results.max_tapping_frequency.items()]
     out += ["", ">= marks a criterion never failed within the sweep: the limit is at or beyond its last frequency."]
     out += ["", "## Figures", ""]
     out += [f"### {title}\n\n![{title}]({name})\n" for title, name in figures.items()]
-    for group in ("sweep", "small_amplitude", "mass_50", "specific_tension"):
-        if doc[group]:
-            columns = CASE_COLUMNS + (("specific_tension",) if group == "specific_tension" else ())
-            out += [f"## Cases: {group}", "", _table(doc[group], columns), ""]
+    for group in GROUPS:
+        if results.cases[group]:
+            columns = CaseRecord.COLUMNS + (("specific_tension",) if group == "specific_tension" else ())
+            out += [f"## Cases: {group}", "", _table(results.cases[group], columns), ""]
     out += ["## Frequency response of activation dynamics", "",
             "| c | A | -3 dB bandwidth (Hz) | attenuation at 6 Hz (dB) |", "|---|---|---|---|"]
-    out += [f"| {p['c']:g} | {p['A']:g} | {_fmt(p['bandwidth_3db_hz'])} | {_fmt(p['attenuation_6hz_db'])} |"
-            for p in doc["frequency_response"]["operating_points"]]
+    out += [f"| {p.c:g} | {p.A:g} | {_fmt(p.bandwidth_3db_hz)} | {_fmt(p.attenuation_6hz_db)} |"
+            for p in results.frequency_response]
     out += ["", NOTES]
     path.write_text("\n".join(out) + "\n")

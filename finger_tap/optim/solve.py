@@ -26,12 +26,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from finger_tap.model import Excitation, Parameters
+from finger_tap.errors import InputError
+from finger_tap.model import Excitation, Plant
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
 from finger_tap.optim.global_search import cma_search
 from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.local import LocalSearch
 from finger_tap.optim.objective import Objective
+from finger_tap.optim.task import Task, check_reachable
 
 #: Two starts closer than this (Euclidean, in coefficients) count as one.
 DISTINCT = 1e-3
@@ -99,18 +101,21 @@ class Solution:
         }
 
 
-def optimize(params: Parameters, *, settings: SolveSettings | None = None, initial: Excitation | None = None,
+def optimize(plant: Plant, task: Task, *, settings: SolveSettings | None = None, initial: Excitation | None = None,
              progress: Callable[[str], None] | None = None, cancel: threading.Event | None = None) -> Solution:
-    """Optimal excitations for ``params.task``; raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
+    """Optimal excitations for ``task``; raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
 
     ``initial`` (any frequency; its coefficients are reused as a shape over one period)
     joins the candidates. ``progress`` receives one-line messages.
     """
+    check_reachable(plant, task)
+    if initial is not None and initial.order != task.fourier_order:
+        raise InputError(f"initial excitation has order {initial.order}, task.fourier_order is {task.fourier_order}")
     # SLSQP and the small dense algebra here are far slower with a multithreaded BLAS on a
     # busy 2-core machine (measured 28 ms vs 0.07 ms per SLSQP iteration); the simulator's
     # parallelism is numba's, unaffected.
     with threadpool_limits(limits=1, user_api="blas"):
-        return _optimize(params, settings or SolveSettings(), initial, progress, cancel)
+        return _Solve(plant, task, settings or SolveSettings(), progress, cancel).run(initial)
 
 
 def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.ndarray]:
@@ -124,72 +129,96 @@ def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.
     return chosen
 
 
-def _optimize(params: Parameters, settings: SolveSettings, initial: Excitation | None,
-              progress: Callable[[str], None] | None, cancel: threading.Event | None) -> Solution:
-    start_time = time.perf_counter()
-    task = params.task
-    order = task.fourier_order
-    objective = Objective(params, cancel)
-    constraints = constraint_matrix(order)
-    check = constraint_matrix(order, FINE_FACTOR)
+class _Solve:
+    """One run of the pipeline of the module docstring, stage by stage."""
 
-    def say(message: str) -> None:
-        if progress is not None:
-            progress(f"{task.frequency:g} Hz: {message}")
+    def __init__(self, plant: Plant, task: Task, settings: SolveSettings, progress: Callable[[str], None] | None,
+                 cancel: threading.Event | None):
+        self.start_time = time.perf_counter()
+        self.task = task
+        self.settings = settings
+        self.progress = progress
+        self.objective = Objective(plant, task, cancel)
 
-    pool = [feedforward_guess(params).linear.ravel()]
-    if initial is not None:
-        if initial.order != order:
-            from finger_tap.errors import InputError
+    def say(self, message: str) -> None:
+        if self.progress is not None:
+            self.progress(f"{self.task.frequency:g} Hz: {message}")
 
-            raise InputError(f"initial excitation has order {initial.order}, task.fourier_order is {order}")
-        pool.append(repair(initial.linear, order).ravel())
-    costs = objective.costs(np.array(pool))
-    origin = pool[int(np.argmin(costs))]
-    say(f"initial guess J = {costs.min():.6g}")
-    pool_ranked = list(zip(costs.tolist(), pool, strict=True))
-    # One CMA-ES run per start, each with its own seed and an equal share of the budget: the
-    # starts come from independent searches (which basin a run ends near depends on its seed;
-    # the generation bests of one run were measured to lead to one basin, docs/OPTIMIZATION.md).
-    share = max(1, settings.global_evaluations // settings.starts)
-    starts: list[np.ndarray] = []
-    best_global = np.inf
-    for k in range(settings.starts):
-        found = cma_search(objective, origin, evaluations=share, seed=settings.seed + 1000 * k, report=say)
-        best_global = min(best_global, found[0][0])
-        starts = _distinct(found + (pool_ranked if k == 0 else []), len(starts) + 1, starts)
-    say(f"global stage J = {best_global:.6g} ({settings.starts} CMA-ES runs)")
-    n_base = settings.base_starts or len(starts)
-    searches = [LocalSearch(objective, x, constraints, check, iterations=settings.sqp_iterations,
-                            rounds=settings.sqp_rounds, tolerance=settings.tolerance,
-                            polish=settings.polish_rounds) for x in starts]
-    while not all(s.done for s in searches):
-        for k, search in enumerate(searches):
-            if not search.done:
-                say(f"start {k + 1}/{len(searches)}: {search.round()}")
-        # Racing on the schedule's J (polish rounds cannot change it), with a margin that narrows
-        # as rounds go by: the base run's starts only against each other, as in the base run;
-        # further starts against every start.
-        base_leader = min(s.schedule_J for s in searches[:n_base])
-        leader = min(s.best_J for s in searches)
+    def run(self, initial: Excitation | None) -> Solution:
+        ranked = self.candidates(initial)
+        searches = self.local_stage(self.global_stage(ranked))
+        return self.solution(searches)
+
+    def candidates(self, initial: Excitation | None) -> list[tuple[float, np.ndarray]]:
+        """(J, x) of the feed-forward guess and of the caller's initial excitation (repaired onto the bound)."""
+        pool = [feedforward_guess(self.objective.plant, self.task).linear.ravel()]
+        if initial is not None:
+            pool.append(repair(initial.linear, self.task.fourier_order).ravel())
+        costs = self.objective.costs(np.array(pool))
+        self.say(f"initial guess J = {costs.min():.6g}")
+        return list(zip(costs.tolist(), pool, strict=True))
+
+    def global_stage(self, ranked: list[tuple[float, np.ndarray]]) -> list[np.ndarray]:
+        """One CMA-ES run per start, each with its own seed and an equal share of the budget, on the shape of
+        the best candidate; the starts, distinct (the first run's best competes with the candidates)."""
+        # independent searches: which basin a run ends near depends on its seed (the generation bests of one
+        # run were measured to lead to one basin, docs/OPTIMIZATION.md)
+        s = self.settings
+        origin = min(ranked, key=lambda item: item[0])[1]
+        share = max(1, s.global_evaluations // s.starts)
+        starts: list[np.ndarray] = []
+        best = np.inf
+        for k in range(s.starts):
+            found = cma_search(self.objective, origin, evaluations=share, seed=s.seed + 1000 * k, report=self.say)
+            best = min(best, found[0][0])
+            starts = _distinct(found + (ranked if k == 0 else []), len(starts) + 1, starts)
+        self.say(f"global stage J = {best:.6g} ({s.starts} CMA-ES runs)")
+        return starts
+
+    def local_stage(self, starts: list[np.ndarray]) -> list[LocalSearch]:
+        """Scaled SLSQP from each start, round by round, racing the starts (see :meth:`race`)."""
+        s = self.settings
+        order = self.task.fourier_order
+        constraints, check = constraint_matrix(order), constraint_matrix(order, FINE_FACTOR)
+        searches = [LocalSearch(self.objective, x, constraints, check, iterations=s.sqp_iterations,
+                                rounds=s.sqp_rounds, tolerance=s.tolerance, polish=s.polish_rounds) for x in starts]
+        while not all(search.done for search in searches):
+            for k, search in enumerate(searches):
+                if not search.done:
+                    self.say(f"start {k + 1}/{len(searches)}: {search.round()}")
+            self.race(searches)
+        return searches
+
+    def race(self, searches: list[LocalSearch]) -> None:
+        """Drop the starts far behind, on the schedule's J (polish rounds cannot change it), with a margin that
+        narrows as rounds go by: the base run's starts only against each other, as in the base run; further
+        starts against every start."""
+        n_base = self.settings.base_starts or len(searches)
+        base_leader = min(search.schedule_J for search in searches[:n_base])
+        leader = min(search.best_J for search in searches)
         for k, search in enumerate(searches):
             if search.done or search.polishing:
                 continue
-            margin = settings.race_margin / search.rounds_run
+            margin = self.settings.race_margin / search.rounds_run
             if (search.schedule_J > (1.0 + margin) * base_leader if k < n_base
                     else search.best_J > (1.0 + margin) * leader):
                 search.stop()
-                say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
-    best = min(searches, key=lambda s: s.best_J)
-    x = repair(best.best_x.reshape(2, -1), order)  # onto [0, 1]: only a (rare) overshoot above 1 moves it
-    J1, J2, J = (float(v[0]) for v in objective.terms(x.ravel()))
-    start_costs = tuple(s.best_J for s in searches)
-    solution = Solution(
-        excitation=Excitation.from_linear(task.frequency, x, task.amplitude),
-        J=J, J1=J1, J2=J2, starts=len(searches), J_spread=max(start_costs) - min(start_costs),
-        constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)),
-        solve_seconds=time.perf_counter() - start_time, simulations=objective.simulations,
-        start_costs=start_costs,
-    )
-    say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(searches)} starts in {solution.solve_seconds:.1f} s")
-    return solution
+                self.say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
+
+    def solution(self, searches: list[LocalSearch]) -> Solution:
+        """The best start's optimum, repaired onto [0, 1] (only a rare overshoot above 1 moves it), re-simulated."""
+        order = self.task.fourier_order
+        best = min(searches, key=lambda search: search.best_J)
+        x = repair(best.best_x.reshape(2, -1), order)
+        J1, J2, J = (float(v[0]) for v in self.objective.terms(x.ravel()))
+        start_costs = tuple(search.best_J for search in searches)
+        solution = Solution(
+            excitation=Excitation.from_linear(self.task.frequency, x, self.task.amplitude),
+            J=J, J1=J1, J2=J2, starts=len(searches), J_spread=max(start_costs) - min(start_costs),
+            constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)),
+            solve_seconds=time.perf_counter() - self.start_time, simulations=self.objective.simulations,
+            start_costs=start_costs,
+        )
+        self.say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(searches)} starts in "
+                 f"{solution.solve_seconds:.1f} s")
+        return solution

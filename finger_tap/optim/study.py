@@ -13,9 +13,7 @@ with the same plan resumes where it stopped.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,11 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from finger_tap.model import BatchSimulator, Excitation, Parameters
-from finger_tap.optim.case_metrics import case_record, record_excitation
+from finger_tap.errors import InputError
+from finger_tap.model import Excitation, Plant
+from finger_tap.optim.batch import BatchSimulator
+from finger_tap.optim.case_metrics import case_record
+from finger_tap.optim.records import CaseRecord, StudyFileError, StudyResults, backup
 from finger_tap.optim.solve import SolveSettings, optimize
+from finger_tap.optim.task import Task
 
-GROUPS = ("sweep", "mass_50", "small_amplitude", "specific_tension")
 #: Reference specific tension of the paper's F_max, N/cm^2.
 REFERENCE_TENSION = 50.0
 
@@ -43,9 +44,14 @@ class Case:
     mass_scale: float = 1.0
     specific_tension: float = REFERENCE_TENSION  #: N/cm^2
 
-    def matches(self, record: dict[str, Any]) -> bool:
-        """Whether a study.json entry is this case's result."""
-        return all(math.isclose(record[k], getattr(self, k), rel_tol=1e-9)
+    @classmethod
+    def of(cls, group: str, record: CaseRecord) -> Case:
+        """The case a record was solved for."""
+        return cls(group, record.frequency, record.amplitude, record.mass_scale, record.specific_tension)
+
+    def matches(self, record: CaseRecord) -> bool:
+        """Whether a study record is this case's result."""
+        return all(math.isclose(getattr(record, k), getattr(self, k), rel_tol=1e-9)
                    for k in ("frequency", "amplitude", "mass_scale", "specific_tension"))
 
     def label(self) -> str:
@@ -57,14 +63,13 @@ class Case:
             extra = f", {self.specific_tension:g} N/cm^2"
         return f"{self.group} {self.frequency:g} Hz, A = {self.amplitude:.4g} rad{extra}"
 
-    def parameters(self, base: Parameters) -> Parameters:
-        """``base`` with this case's task and scalings applied."""
-        p = base.replace(**{"task.frequency": self.frequency, "task.amplitude": self.amplitude})
+    def problem(self, plant: Plant, task: Task) -> tuple[Plant, Task]:
+        """``plant`` and ``task`` with this case's task and scalings applied."""
         if self.mass_scale != 1.0:
-            p = p.with_mass_scale(self.mass_scale)
+            plant = plant.with_mass_scale(self.mass_scale)
         if self.specific_tension != REFERENCE_TENSION:
-            p = p.with_specific_tension(self.specific_tension, REFERENCE_TENSION)
-        return p
+            plant = plant.with_specific_tension(self.specific_tension, REFERENCE_TENSION)
+        return plant, task.replace(frequency=self.frequency, amplitude=self.amplitude)
 
 
 @dataclass(frozen=True)
@@ -81,20 +86,18 @@ class StudyPlan:
     settings: SolveSettings
 
     @classmethod
-    def make(cls, base: Parameters, *, quick: bool = False, max_frequency: float = 7.5, seed: int = 0) -> StudyPlan:
+    def make(cls, task: Task, *, quick: bool = False, max_frequency: float = 7.5, seed: int = 0) -> StudyPlan:
         """The paper's plan (2 Hz to ``max_frequency`` in 0.5 Hz steps), or a small one with ``quick``."""
-        from finger_tap.errors import InputError
-
         if not (math.isfinite(max_frequency) and 2.0 <= max_frequency <= 20.0):
             raise InputError(f"--max-frequency must be in [2, 20] Hz, got {max_frequency!r}")
         settings = dataclasses.replace(SolveSettings.quick() if quick else SolveSettings(), seed=seed)
         if quick:
             sweep = tuple(f for f in (2.0, 4.0, 6.0, 7.0) if f <= max_frequency)
-            return cls(sweep, (4.0, 7.0), (6.0,), (35.0, 50.0, 70.0), base.task.amplitude, 0.25, True, settings)
+            return cls(sweep, (4.0, 7.0), (6.0,), (35.0, 50.0, 70.0), task.amplitude, 0.25, True, settings)
         sweep = tuple(float(f) for f in np.arange(2.0, max_frequency + 1e-9, 0.5))
         small = tuple(float(f) for f in np.arange(2.0, max(max_frequency, 10.0) + 1e-9, 0.5))
         tension = tuple(f for f in (6.0, 7.0) if f <= max_frequency)
-        return cls(sweep, small, tension, (35.0, 50.0, 70.0), base.task.amplitude, 0.25, False, settings)
+        return cls(sweep, small, tension, (35.0, 50.0, 70.0), task.amplitude, 0.25, False, settings)
 
     def cases(self) -> list[Case]:
         """Every case to solve, in solving order."""
@@ -118,42 +121,48 @@ class StudyPlan:
         }
 
 
-def write_json(path: Path, document: dict[str, Any]) -> None:
-    """Write atomically (temporary file, then rename), so an interruption never leaves half a file."""
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(document, indent=1))
-    os.replace(tmp, path)
+def open_results(path: Path, plan: StudyPlan, *, overwrite: bool, say: Callable[[str], None]) -> StudyResults:
+    """The results to continue: the file's if it holds this plan, else fresh ones.
+
+    A file with another plan, or one that cannot be read, is never overwritten silently: it is
+    an error, unless ``overwrite``, which first moves it aside (``study.json.<time>.bak``).
+    """
+    fresh = StudyResults(plan.describe())
+    if not path.exists():
+        return fresh
+    try:
+        results = StudyResults.read(path)
+    except StudyFileError as exc:
+        problem = str(exc)
+    else:
+        if results.plan == fresh.plan:
+            return results
+        changed = sorted(k for k in set(results.plan) | set(fresh.plan) if results.plan.get(k) != fresh.plan.get(k))
+        problem = f"{path} holds a study with another plan (differs in: {', '.join(changed)})"
+    if not overwrite:
+        raise StudyFileError(f"{problem}; choose another --out, or pass --overwrite to start afresh "
+                             "(the old file is kept as a .bak)")
+    say(f"{problem}: moved to {backup(path)}; starting afresh")
+    return fresh
 
 
-def load_results(path: Path, plan: StudyPlan) -> dict[str, Any]:
-    """The document to continue: the file's if its plan is this plan, else a fresh one."""
-    if path.is_file():
-        try:
-            document = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            document = {}
-        if document.get("plan") == plan.describe():
-            return document
-    return {"plan": plan.describe(), **{g: [] for g in GROUPS}}
-
-
-def _neighbours(document: dict[str, Any], case: Case) -> list[dict[str, Any]]:
+def _neighbours(results: StudyResults, case: Case) -> list[CaseRecord]:
     """Finished records to continue from: the nearest frequencies below and above in a sweep,
     else the sweep's record at this frequency."""
     if case.group in ("sweep", "small_amplitude"):
-        done = document[case.group]
-        below = [r for r in done if r["frequency"] < case.frequency]
-        above = [r for r in done if r["frequency"] > case.frequency]
+        done = results.cases[case.group]
+        below = [r for r in done if r.frequency < case.frequency]
+        above = [r for r in done if r.frequency > case.frequency]
         return below[-1:] + above[:1]
-    return [r for r in document["sweep"] if math.isclose(r["frequency"], case.frequency)]
+    return [r for r in results.cases["sweep"] if math.isclose(r.frequency, case.frequency)]
 
 
-def _continuation(params: Parameters, records: list[dict[str, Any]]) -> Excitation | None:
+def _continuation(plant: Plant, task: Task, records: list[CaseRecord]) -> Excitation | None:
     """The neighbour whose waveform (same coefficients, this task's frequency) has the lowest J here."""
     if not records:
         return None
-    candidates = [record_excitation(r) for r in records]
-    J = BatchSimulator(params).costs(np.array([c.linear for c in candidates]))[2]
+    candidates = [r.excitation() for r in records]
+    J = BatchSimulator(plant, task).costs(np.array([c.linear for c in candidates]))[2]
     return candidates[int(np.argmin(J))]
 
 
@@ -162,11 +171,22 @@ def _coarse_first(frequencies: tuple[float, ...]) -> list[float]:
     return list(frequencies[::2]) + list(frequencies[1::2])
 
 
-def run_cases(base: Parameters, plan: StudyPlan, path: Path, say: Callable[[str], None]) -> dict[str, Any]:
-    """Solve every case not yet in ``path`` (study.json), writing after each; returns the document."""
-    document = load_results(path, plan)
+def solve_case(plant: Plant, task: Task, case: Case, results: StudyResults, settings: SolveSettings) -> CaseRecord:
+    """One case's record: the sweep's own at the reference tension, else a solve continued from its neighbours."""
+    if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION:
+        return dataclasses.replace(results.at("sweep", case.frequency), specific_tension=REFERENCE_TENSION)
+    plant, task = case.problem(plant, task)
+    initial = _continuation(plant, task, _neighbours(results, case))
+    solution = optimize(plant, task, settings=settings, initial=initial)
+    return case_record(plant, task, solution, mass_scale=case.mass_scale, specific_tension=case.specific_tension)
+
+
+def run_cases(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callable[[str], None], *,
+              overwrite: bool = False) -> StudyResults:
+    """Solve every case not yet in ``path`` (study.json), writing after each; returns the results."""
+    results = open_results(path, plan, overwrite=overwrite, say=say)
     cases = plan.cases()
-    todo = [c for c in cases if not any(c.matches(r) for r in document[c.group])]
+    todo = [c for c in cases if not any(c.matches(r) for r in results.cases[c.group])]
     if len(todo) < len(cases):
         say(f"resuming {path}: {len(cases) - len(todo)} of {len(cases)} cases already done")
     spent: list[float] = []
@@ -175,22 +195,13 @@ def run_cases(base: Parameters, plan: StudyPlan, path: Path, say: Callable[[str]
         eta = f", about {_duration(np.mean(spent) * (len(todo) - k))} left" if spent else ""
         say(f"[{done + 1}/{len(cases)}] {case.label()}{eta}")
         tic = time.perf_counter()
-        if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION:
-            record = next(dict(r, specific_tension=REFERENCE_TENSION) for r in document["sweep"]
-                          if math.isclose(r["frequency"], case.frequency))
-        else:
-            params = case.parameters(base)
-            initial = _continuation(params, _neighbours(document, case))
-            solution = optimize(params, settings=plan.settings, initial=initial)
-            record = case_record(params, solution, mass_scale=case.mass_scale,
-                                 specific_tension=case.specific_tension)
-        document[case.group].append(record)
-        document[case.group].sort(key=lambda r: (r["frequency"], r["specific_tension"]))
-        write_json(path, document)
+        record = solve_case(plant, task, case, results, plan.settings)
+        results.add(case.group, record)
+        results.write(path)
         spent.append(time.perf_counter() - tic)
-        say(f"    J = {record['J']:.4g}, rms error {record['rms_error_deg']:.2f} deg, "
-            f"max u_ext {record['max_u_extensor']:.3f}, {record['solve_seconds']:.1f} s")
-    return document
+        say(f"    J = {record.J:.4g}, rms error {record.rms_error_deg:.2f} deg, "
+            f"max u_ext {record.max_u_extensor:.3f}, {record.solve_seconds:.1f} s")
+    return results
 
 
 def _duration(seconds: float) -> str:

@@ -1,26 +1,19 @@
-"""Layouts of finger_tap's topics, their codecs, and the one mechanism that rejects bad messages.
+"""Codecs of finger_tap's topics (layouts in :mod:`finger_tap.contract`), and the one mechanism that rejects bad
+messages.
 
-Every node builds its outgoing messages from the templates here and decodes incoming
-ones with the ``decode_*`` functions, which raise :class:`MessageError` naming what is
-wrong; :class:`Rejections` counts those and logs a throttled warning, so bad input is
-never fatal. Layouts (``std_msgs/msg/Float64MultiArray``):
-
-- ``muscle_excitation``: dim ``muscle`` (2): u of flexor, extensor, each in [0, 1].
-- ``muscle_states``: dims ``muscle`` (2) x ``excitation,activation,fiber_length,fiber_velocity,tendon_force``
-  (5), row-major; units 1, 1, m, m/s (negative shortening), N.
-- ``excitation_coefficients``: ``data_offset`` 2 with data[0] = frequency (Hz), data[1] = amplitude (rad),
-  then dims ``muscle`` (2) x ``paper_coefficient`` (2K + 1): [A0, A1..AK, B1..BK] per muscle.
-- ``tracking_cost``: dim ``J1,J2,J`` (3): effort, tracking and total cost over the last cycles.
-
-An empty layout (``dim == []``) is accepted where the data length alone is unambiguous,
-so a hand-typed ``ros2 topic pub`` works; a layout that is present must match.
+Every node builds its outgoing messages from the templates here and decodes incoming ones
+with the ``decode_*`` functions, which treat every field as untrusted and raise
+:class:`MessageError` naming what is wrong (never an IndexError, never a NaN passed on);
+:class:`Rejections` counts those and logs a throttled warning, so bad input is never fatal.
+An empty layout (``dim == []``) is accepted where the data length alone is unambiguous, so a
+hand-typed ``ros2 topic pub`` works; a layout that is present must match.
 """
 
 from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -28,19 +21,25 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from finger_tap.contract import (
+    COEFFICIENT_HEADER,
+    COST_FIELDS,
+    JOINT,
+    MUSCLE_STATE_FIELDS,
+    MUSCLES,
+    SCHEDULE_HEADER,
+    START_HEADER,
+)
 from finger_tap.errors import InputError
-from finger_tap.model.excitation import MUSCLES, CoefficientError, Excitation
+from finger_tap.loop.playback import Playback
+from finger_tap.loop.stepper import Command
+from finger_tap.model import CoefficientError, Excitation, State
 
-#: Name of the one joint in ``joint_states`` and ``desired_joint_states``.
-JOINT = "mcp"
-#: Columns of ``muscle_states``.
-MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
-#: Entries of ``tracking_cost``.
-COST_FIELDS = ("J1", "J2", "J")
-#: Header entries (data_offset) of ``excitation_coefficients``: frequency (Hz), amplitude (rad).
-COEFFICIENT_HEADER = 2
 #: The two values of a serialized ``muscle_excitation``, its last 16 bytes (CDR little endian).
 _TWO_DOUBLES = struct.Struct("<2d")
+#: Largest array this package decodes (a coefficient set of order 50 with every header); longer is rejected.
+MAX_VALUES = 2 + len(START_HEADER) + len(SCHEDULE_HEADER) + 2 * 101
+NS = 1_000_000_000
 
 
 class MessageError(InputError):
@@ -87,27 +86,24 @@ def _dims(*spec: tuple[str, int]) -> list[MultiArrayDimension]:
     ]
 
 
-def _check_shape(msg: Float64MultiArray, spec: Sequence[tuple[str, int]], offset: int = 0,
-                 optional_layout: bool = True) -> None:
-    """Check the layout of ``msg`` against ``spec`` (and ``offset``) and its data length."""
+def _check_shape(msg: Float64MultiArray, spec: Sequence[tuple[str, int]]) -> None:
+    """Check the layout of ``msg`` (if it has one) against ``spec``, and its data length."""
     dims = msg.layout.dim
-    if (dims or not optional_layout) and (
-            len(dims) != len(spec) or msg.layout.data_offset != offset
-            or any(d.label != label or d.size != size for d, (label, size) in zip(dims, spec, strict=False))):
-        got = [(d.label, d.size) for d in dims]
-        raise MessageError(f"layout {got} offset {msg.layout.data_offset}, expected {list(spec)} offset {offset}")
-    size = offset + math.prod(s for _, s in spec)
+    if dims and (len(dims) != len(spec) or msg.layout.data_offset != 0
+                 or any(d.label != label or d.size != size for d, (label, size) in zip(dims, spec, strict=False))):
+        got = [(d.label, d.size) for d in dims[:4]]
+        raise MessageError(f"layout {got} offset {msg.layout.data_offset}, expected {list(spec)} offset 0")
+    size = math.prod(s for _, s in spec)
     if len(msg.data) != size:
         raise MessageError(f"{len(msg.data)} values, expected {size}")
 
 
-def _check_array(msg: Float64MultiArray, spec: Sequence[tuple[str, int]], offset: int = 0,
-                 optional_layout: bool = True) -> np.ndarray:
-    """The data of ``msg`` after the offset, checked against the layout and for finiteness."""
-    _check_shape(msg, spec, offset, optional_layout)
+def _check_array(msg: Float64MultiArray, spec: Sequence[tuple[str, int]]) -> np.ndarray:
+    """The data of ``msg``, checked against the layout and for finiteness."""
+    _check_shape(msg, spec)
     data = np.asarray(msg.data, dtype=float)
     if not np.all(np.isfinite(data)):
-        raise MessageError(f"non-finite value in {data.tolist()}")
+        raise MessageError("non-finite value in the data")
     return data
 
 
@@ -169,23 +165,40 @@ class ExcitationStream:
         blob = buffer.tobytes()
         return [blob[i : i + self.size] for i in range(0, len(blob), self.size)]
 
-    def decode(self, raw: Sequence[bytes]) -> tuple[list[tuple[float, float]], list[MessageError]]:
-        """The valid (u_flexor, u_extensor) of ``raw`` in order, and why each of the others was rejected."""
-        values: list[tuple[float, float]] = []
+    def decode(self, raw: Sequence[tuple[bytes, dict]], source_of: Callable[[dict], str]
+               ) -> tuple[list[Command], list[MessageError]]:
+        """The valid commands of ``raw`` ((serialized message, MessageInfo) pairs) in order, and why each of the
+        others was rejected; ``source_of(info)`` names the publishing node."""
+        commands: list[Command] = []
         errors: list[MessageError] = []
-        for data in raw:  # plain Python: about 1 us a message, a wake-up usually brings one to a few hundred
-            if len(data) == self.size and data.startswith(self._prefix):
-                u_f, u_e = _TWO_DOUBLES.unpack_from(data, self.size - 16)
-                if 0.0 <= u_f <= 1.0 and 0.0 <= u_e <= 1.0:  # NaN fails too
-                    values.append((u_f, u_e))
-                    continue
+        for data, info in raw:  # plain Python: about 1 us a message; a wake-up brings one to a few hundred
             try:
-                values.append(decode_excitation(deserialize_message(data, Float64MultiArray)))
+                u = self._values(data)
             except MessageError as exc:
                 errors.append(exc)
-            except Exception as exc:  # not even a Float64MultiArray: the CDR does not parse
-                errors.append(MessageError(f"undecodable message ({exc})"))
-        return values, errors
+                continue
+            sequence = info.get("publication_sequence_number")
+            if not isinstance(sequence, int) or sequence < 1:
+                errors.append(MessageError("no publication sequence number from the middleware"))
+                continue
+            commands.append(Command(source_of(info), sequence, u))
+        return commands, errors
+
+    def _values(self, data: bytes) -> tuple[float, float]:
+        """(u_flexor, u_extensor) of one serialized message; the usual layout without deserializing it."""
+        if len(data) == self.size and data.startswith(self._prefix):
+            u_f, u_e = _TWO_DOUBLES.unpack_from(data, self.size - 16)
+            if 0.0 <= u_f <= 1.0 and 0.0 <= u_e <= 1.0:  # NaN fails too
+                return u_f, u_e
+            raise MessageError(f"excitation [{u_f!r}, {u_e!r}] outside [0, 1]")
+        if len(data) > self.size + 64:  # room for a hand-typed layout, not for a flood of large arrays
+            raise MessageError(f"{len(data)} bytes, far more than a muscle_excitation ({self.size} bytes)")
+        try:
+            return decode_excitation(deserialize_message(data, Float64MultiArray))
+        except MessageError:
+            raise
+        except Exception as exc:  # not even a Float64MultiArray: the CDR does not parse
+            raise MessageError(f"undecodable message ({exc})") from None
 
 
 def muscle_states_message() -> Float64MultiArray:
@@ -211,30 +224,104 @@ def decode_cost(msg: Float64MultiArray) -> tuple[float, float, float]:
     return float(j1), float(j2), float(j)
 
 
-def coefficients_message(excitation: Excitation, amplitude: float) -> Float64MultiArray:
-    """An ``excitation_coefficients`` message for ``excitation`` (paper form) made for ``amplitude`` rad."""
-    n = excitation.flexor.size
-    msg = _array_message((("muscle", len(MUSCLES)), ("paper_coefficient", n)), COEFFICIENT_HEADER)
-    msg.data = [float(excitation.frequency), float(amplitude),
-                *(float(v) for v in np.concatenate([excitation.flexor, excitation.extensor]))]
+def _coefficient_payload(excitation: Excitation, start: State | None) -> tuple[list[float], int]:
+    """(header + coefficients, header length) of a set (amplitude set) and its optional start state."""
+    header = [float(excitation.frequency), float(excitation.amplitude)]
+    if start is not None:
+        header += [float(v) for v in start.array]
+    return header + [float(v) for v in np.concatenate([excitation.flexor, excitation.extensor])], len(header)
+
+
+def coefficients_message(excitation: Excitation, start: State | None = None) -> Float64MultiArray:
+    """An ``excitation_coefficients`` message: a set (paper form, amplitude set) and, optionally, its start state."""
+    if excitation.amplitude is None:
+        raise ValueError("a coefficient set on the wire names its amplitude")
+    data, offset = _coefficient_payload(excitation, start)
+    msg = _array_message((("muscle", len(MUSCLES)), ("paper_coefficient", excitation.flexor.size)), offset)
+    msg.data = data
     return msg
 
 
-def decode_coefficients(msg: Float64MultiArray, order: int) -> Excitation:
-    """Validated :class:`Excitation` (frequency and amplitude set) of an ``excitation_coefficients`` message."""
-    n = 2 * order + 1
-    data = _check_array(msg, (("muscle", len(MUSCLES)), ("paper_coefficient", n)), COEFFICIENT_HEADER,
-                        optional_layout=False)
+def _decode_payload(data: np.ndarray, dims: Sequence, order: int | None) -> tuple[Excitation, State | None]:
+    """The set (and start state) of a coefficient payload: header values then muscle x paper_coefficient."""
+    n = int(dims[-1].size) if dims else None
+    header = len(COEFFICIENT_HEADER)
+    if n is None:  # no layout: the length must say which header it has
+        options = [h for h in (header, header + len(START_HEADER)) if (data.size - h) % 2 == 0
+                   and (data.size - h) // 2 % 2 == 1 and (data.size - h) >= 6]
+        if len(options) != 1:
+            raise MessageError(f"{data.size} values: not a coefficient set (give the layout)")
+        offset = options[0]
+    else:
+        offset = data.size - 2 * n
+    if offset not in (header, header + len(START_HEADER)):
+        raise MessageError(f"header of {offset} values, expected {header} (frequency, amplitude) or "
+                           f"{header + len(START_HEADER)} (with the start state)")
     frequency, amplitude = float(data[0]), float(data[1])
     if not 0.0 < amplitude <= math.pi / 2:
         raise MessageError(f"amplitude {amplitude!r} rad outside (0, pi/2]")
-    coefficients = data[COEFFICIENT_HEADER:].reshape(len(MUSCLES), n)
+    start = State(data[header:offset]) if offset > header else None
+    coefficients = data[offset:].reshape(len(MUSCLES), -1)
     try:
-        return Excitation(frequency, coefficients[0], coefficients[1], amplitude).validated(order, "message")
+        excitation = Excitation(frequency, coefficients[0], coefficients[1], amplitude).validated(order, "message")
     except CoefficientError as exc:
         raise MessageError(str(exc)) from None
+    return excitation, start
 
 
+def _array_data(msg: Float64MultiArray) -> np.ndarray:
+    """The data of an array message, bounded in size and finite."""
+    if len(msg.data) > MAX_VALUES:
+        raise MessageError(f"{len(msg.data)} values, more than the {MAX_VALUES} of any finger_tap message")
+    data = np.asarray(msg.data, dtype=float)
+    if not np.all(np.isfinite(data)):
+        raise MessageError("non-finite value in the data")
+    return data
+
+
+def decode_coefficients(msg: Float64MultiArray, order: int | None = None) -> tuple[Excitation, State | None]:
+    """The validated set (frequency and amplitude set) and optional start state of ``excitation_coefficients``.
+
+    ``order`` (the task's Fourier order) is required of the set when given.
+    """
+    data = _array_data(msg)
+    dims = list(msg.layout.dim)
+    if dims:
+        if len(dims) != 2 or (dims[0].label, dims[0].size) != ("muscle", len(MUSCLES)) \
+                or dims[1].label != "paper_coefficient" or msg.layout.data_offset + 2 * dims[1].size != data.size:
+            raise MessageError(f"layout {[(d.label, d.size) for d in dims]} offset {msg.layout.data_offset} does not "
+                               f"fit {data.size} values of muscle x paper_coefficient after a header")
+    return _decode_payload(data, dims, order)
+
+
+def schedule_message(playback: Playback) -> Float64MultiArray:
+    """An ``excitation_schedule`` message for a schedule entry."""
+    grid_sec, grid_ns = divmod(playback.grid_origin_ns, NS)
+    set_sec, set_ns = divmod(playback.set_origin_ns, NS)
+    payload, offset = _coefficient_payload(playback.excitation, playback.start)
+    header = [float(grid_sec), float(grid_ns), float(playback.sample_period_ns), float(playback.first_sequence),
+              float(set_sec), float(set_ns)]
+    msg = _array_message((("muscle", len(MUSCLES)), ("paper_coefficient", playback.excitation.flexor.size)),
+                         len(header) + offset)
+    msg.data = header + payload
+    return msg
+
+
+def decode_schedule(msg: Float64MultiArray, source: str = "") -> Playback:
+    """The schedule entry of an ``excitation_schedule`` message (``source``: the node that sent it)."""
+    data = _array_data(msg)
+    dims = list(msg.layout.dim)
+    h = len(SCHEDULE_HEADER)
+    if len(dims) != 2 or dims[1].label != "paper_coefficient" or msg.layout.data_offset + 2 * dims[1].size \
+            != data.size or msg.layout.data_offset < h:
+        raise MessageError("not an excitation_schedule layout (header, then muscle x paper_coefficient)")
+    head = data[:h]
+    if np.any(head != np.round(head)) or np.any(head < 0) or head[2] < 1 or head[3] < 1 \
+            or head[1] >= NS or head[5] >= NS:
+        raise MessageError(f"schedule header {head.tolist()} is not whole non-negative times and counts")
+    sec, ns, period, first, set_sec, set_ns = (int(v) for v in head)
+    excitation, start = _decode_payload(data[h:], dims, None)
+    return Playback(excitation, set_sec * NS + set_ns, sec * NS + ns, period, first, start, source)
 def joint_state_message() -> JointState:
     """A one-joint (``mcp``) JointState to fill in place: position, velocity and effort have one entry each."""
     msg = JointState()
@@ -256,13 +343,17 @@ def stamp_ns(msg: JointState) -> int:
 
 
 def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
-    """(stamp ns, position rad, velocity rad/s) of a one-joint ``mcp`` JointState."""
-    if list(msg.name) != [JOINT] or len(msg.position) != 1 or len(msg.velocity) != 1:
-        raise MessageError(f"expected joint ['{JOINT}'] with one position and velocity, got {list(msg.name)}")
-    position, velocity = float(msg.position[0]), float(msg.velocity[0])
-    if not (math.isfinite(position) and math.isfinite(velocity)):
-        raise MessageError(f"non-finite position {position!r} or velocity {velocity!r}")
-    return stamp_ns(msg), position, velocity
+    """(stamp ns, position rad, velocity rad/s) of a one-joint ``mcp`` JointState; every field checked."""
+    names, position, velocity = list(msg.name), list(msg.position), list(msg.velocity)
+    if names != [JOINT] or len(position) != 1 or len(velocity) != 1:
+        raise MessageError(f"expected joint ['{JOINT}'] with one position and one velocity, got names "
+                           f"{names[:3]}{'...' if len(names) > 3 else ''}, {len(position)} positions, "
+                           f"{len(velocity)} velocities")
+    if not (math.isfinite(position[0]) and math.isfinite(velocity[0])):
+        raise MessageError(f"non-finite position {position[0]!r} or velocity {velocity[0]!r}")
+    if not 0 <= msg.header.stamp.nanosec < NS:
+        raise MessageError(f"stamp nanosec {msg.header.stamp.nanosec} outside [0, 1e9)")
+    return stamp_ns(msg), float(position[0]), float(velocity[0])
 
 
 class StampOrder:

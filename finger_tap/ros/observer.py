@@ -1,6 +1,9 @@
 """An rclpy node that watches a running loop, and the live-versus-offline comparison of what it saw.
 
-Used by ``finger-tap bringup`` for its summary, by the ROS tests and by the benchmark.
+Used by ``finger-tap bringup`` for its summary, by the ROS tests and by the benchmark. Every
+field of every message it takes is checked (:mod:`finger_tap.ros.messages`): a malformed
+message is counted and dropped, never fatal. What it keeps is bounded (:data:`HISTORY`
+samples per stream, about 10 minutes at 1 kHz), so a long run does not grow its memory.
 """
 
 from __future__ import annotations
@@ -16,28 +19,40 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from finger_tap.model.excitation import Excitation
-from finger_tap.model.parameters import Parameters
-from finger_tap.model.simulation import desired_angle, simulate
-from finger_tap.nodes.common import LATCHED_QOS, STREAM_QOS, drain
-from finger_tap.ros.messages import MessageError, decode_coefficients, decode_cost, stamp_ns
+from finger_tap import contract
+from finger_tap.loop.live_cost import StreamHistory, matched_by_stamp
+from finger_tap.loop.playback import Playback
+from finger_tap.model import Excitation, Plant, State
+from finger_tap.optim.task import Task
+from finger_tap.ros.messages import MessageError, Rejections, decode_cost, decode_joint_state, decode_schedule
+from finger_tap.ros.polling import drain
+from finger_tap.ros.qos import offered
+
+#: Samples kept per stream (10 min at 1 kHz).
+HISTORY = 600_000
 
 
 class Observer(Node):
-    """Records ``joint_states`` (stamp, theta, wall arrival), coefficient sets and the last ``tracking_cost``."""
+    """Records joint_states and desired_joint_states, the schedule entries and the last ``tracking_cost``."""
 
-    def __init__(self, fourier_order: int, name: str = "finger_tap_observer"):
+    def __init__(self, name: str = "finger_tap_observer", capacity: int = HISTORY):
         super().__init__(name)
-        self.order = fourier_order
-        self.stamps: list[int] = []  #: ns
-        self.theta: list[float] = []  #: rad
-        self.arrivals: list[float] = []  #: time.monotonic() at reception, s
-        self.coefficients: list[tuple[int, Excitation]] = []  #: (joint samples received before, set)
+        self.rejections = Rejections(self.get_logger())
+        self._joint_stamps = StreamHistory(capacity, 1, np.int64)
+        self._joint = StreamHistory(capacity, 2)  #: theta rad, arrival (time.monotonic() s)
+        self._desired_stamps = StreamHistory(capacity, 1, np.int64)
+        self._desired = StreamHistory(capacity, 1)  #: theta_d rad
+        self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry), the last 100
         self.cost: tuple[float, float, float] | None = None
-        self.joint_sub = self.create_subscription(JointState, "joint_states", self._on_joint, STREAM_QOS)
-        self.create_subscription(Float64MultiArray, "excitation_coefficients", self._on_coefficients, LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, "tracking_cost", self._on_cost, 10)
-        # decoding a coefficient set evaluates the series: load it now, not while 1 kHz streams queue up
+        self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES.name, self._on_joint,
+                                                  offered(contract.JOINT_STATES))
+        self.desired_sub = self.create_subscription(JointState, contract.DESIRED_JOINT_STATES.name, self._on_desired,
+                                                    offered(contract.DESIRED_JOINT_STATES))
+        self.create_subscription(Float64MultiArray, contract.EXCITATION_SCHEDULE.name, self._on_schedule,
+                                 offered(contract.EXCITATION_SCHEDULE))
+        self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
+                                 offered(contract.TRACKING_COST))
+        # decoding a schedule evaluates the series: load it now, not while 1 kHz streams queue up
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
@@ -46,21 +61,67 @@ class Observer(Node):
         drain(self.joint_sub, msg, self._add_joint)
 
     def _add_joint(self, msg: JointState) -> None:
-        self.stamps.append(stamp_ns(msg))
-        self.theta.append(float(msg.position[0]))
-        self.arrivals.append(time.monotonic())
+        self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, time.monotonic())
 
-    def _on_coefficients(self, msg: Float64MultiArray) -> None:
+    def _on_desired(self, msg: JointState) -> None:
+        drain(self.desired_sub, msg, self._add_desired)
+
+    def _add_desired(self, msg: JointState) -> None:
+        self._add(contract.DESIRED_JOINT_STATES.name, msg, self._desired_stamps, self._desired)
+
+    def _add(self, topic: str, msg: JointState, stamps: StreamHistory, values: StreamHistory, *extra: float) -> None:
+        """Keep the stamp and angle of a checked JointState (and ``extra`` beside the angle); count a bad one."""
         try:
-            self.coefficients.append((len(self.stamps), decode_coefficients(msg, self.order)))
+            stamp, theta, _ = decode_joint_state(msg)
         except MessageError as exc:
-            self.get_logger().warning(f"ignored coefficients: {exc}")
+            self.rejections.reject(topic, exc)
+            return
+        stamps.append(stamp)
+        values.append(theta, *extra)
+
+    def _on_schedule(self, msg: Float64MultiArray) -> None:
+        try:
+            self.schedule = [*self.schedule[-99:], (len(self._joint_stamps), decode_schedule(msg))]
+        except MessageError as exc:
+            self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
 
     def _on_cost(self, msg: Float64MultiArray) -> None:
         try:
             self.cost = decode_cost(msg)
         except MessageError as exc:
-            self.get_logger().warning(f"ignored tracking_cost: {exc}")
+            self.rejections.reject(contract.TRACKING_COST.name, exc)
+
+    @property
+    def stamps(self) -> np.ndarray:
+        """joint_states stamps kept, ns (int64)."""
+        return self._joint_stamps.rows[:, 0]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """joint_states positions kept, rad."""
+        return self._joint.rows[:, 0]
+
+    @property
+    def arrivals(self) -> np.ndarray:
+        """time.monotonic() at the reception of each kept joint_states, s."""
+        return self._joint.rows[:, 1]
+
+    @property
+    def desired(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps ns, theta_d rad) of the kept desired_joint_states."""
+        return self._desired_stamps.rows[:, 0], self._desired.rows[:, 0]
+
+    @property
+    def received(self) -> int:
+        """joint_states received in all (kept or not)."""
+        return self._joint_stamps.appended
+
+    def tracking(self) -> tuple[int, float] | None:
+        """(samples, RMS deg) of theta - theta_d matched by stamp; None before any match."""
+        stamps, error = matched_by_stamp(self.stamps, self.theta, *self.desired)
+        if stamps.size == 0:
+            return None
+        return int(stamps.size), math.degrees(float(np.sqrt(np.mean(error ** 2))))
 
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``done()`` (True) or ``timeout`` wall seconds (False)."""
@@ -73,8 +134,9 @@ class Observer(Node):
 
     @property
     def simulated(self) -> float:
-        """Simulated time covered by the received joint_states, s."""
-        return (self.stamps[-1] - self.stamps[0]) * 1e-9 if self.stamps else 0.0
+        """Simulated time covered by the kept joint_states, s."""
+        stamps = self.stamps
+        return float(stamps[-1] - stamps[0]) * 1e-9 if stamps.size else 0.0
 
     def close(self) -> None:
         """Remove from the executor and destroy."""
@@ -84,7 +146,7 @@ class Observer(Node):
 
 @dataclass(frozen=True)
 class Agreement:
-    """Live loop against the offline simulation of the same coefficients over one stretch, angles in deg."""
+    """Live loop against the offline simulation of the same set from the same start, angles in deg."""
 
     samples: int
     duration: float  #: s of simulated time compared
@@ -101,25 +163,22 @@ class Agreement:
             f"compared {self.samples} joint_states over {self.duration:.3f} s simulated"
             + (f" ({self.missing} missing)" if self.missing else ""),
             f"live tracking RMS      {self.live_tracking_rms:8.4f} deg  (theta - theta_d)",
-            f"offline tracking RMS   {self.offline_tracking_rms:8.4f} deg  (model simulate, same coefficients)",
+            f"offline tracking RMS   {self.offline_tracking_rms:8.4f} deg  (model simulate, same set and start)",
             f"live vs offline        {self.difference_rms:8.4f} deg RMS, {self.difference_max:.4f} deg max "
             f"({verdict} {limit:g} deg)",
         ]
 
 
-def compare_offline(params: Parameters, excitation: Excitation, stamps_ns: np.ndarray, theta: np.ndarray,
-                    period_ns: int) -> Agreement:
-    """Compare a live theta(t) (from the motion start, the first stamp) with ``simulate`` of the same set.
-
-    ``period_ns`` is the publishing period, used to count missing samples.
-    """
+def compare_offline(plant: Plant, task: Task, excitation: Excitation, start: State, stamps_ns: np.ndarray,
+                    theta: np.ndarray, period_ns: int) -> Agreement:
+    """Compare a live theta(t) (from the motion's start, the first stamp, at phase 0 of ``excitation``) with the
+    offline simulation of the same set from ``start``; ``period_ns`` is the publishing period (to count gaps)."""
     stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
     t = (stamps_ns - stamps_ns[0]) * 1e-9
-    amplitude = excitation.amplitude if excitation.amplitude is not None else params.task.amplitude
-    task = params.replace(**{"task.frequency": excitation.frequency, "task.amplitude": amplitude})
-    offline = simulate(task, excitation, t_end=max(float(t[-1]), task.simulation.time_step))
+    task = task.matching(excitation)
+    offline = task.simulate(plant, excitation, start, t_end=max(float(t[-1]), plant.simulation.time_step))
     theta_offline = np.interp(t, offline.t, offline.theta)
-    theta_d = desired_angle(t, amplitude, excitation.frequency)
+    theta_d = task.desired_angle(t)
     diff = np.asarray(theta, dtype=float) - theta_offline
 
     def rms(x: np.ndarray) -> float:

@@ -1,0 +1,43 @@
+"""Who published a message: publisher GIDs (from rclpy's MessageInfo) to node names, through the ROS graph.
+
+Discovery may know an endpoint before it knows its node's name (rmw then reports
+``_NODE_NAME_UNKNOWN_``): such an answer is not kept, and the next lookup asks again.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+#: What rmw reports for a node whose name discovery has not brought yet.
+UNKNOWN = "_NODE_NAME_UNKNOWN_"
+
+
+def full_name(namespace: str, name: str) -> str:
+    """``/ns/name`` of a node."""
+    return namespace.rstrip("/") + "/" + name
+
+
+class PublisherNames:
+    """Node names of the publishers of one topic, by GID; the graph is asked again only for an unknown GID."""
+
+    def __init__(self, node: Node, topic: str):
+        self._node = node
+        self._topic = topic
+        self._names: dict[bytes, str] = {}
+
+    def of(self, info: dict) -> str:
+        """The full name of the node whose publisher sent the message of ``info`` ('' if the graph has none yet)."""
+        gid = info.get("publisher_gid") or {}
+        key = bytes(gid.get("data", b""))
+        name = self._names.get(key)
+        if name is None:
+            for endpoint in self._node.get_publishers_info_by_topic(self._topic):
+                if UNKNOWN not in endpoint.node_name:
+                    self._names[bytes(endpoint.endpoint_gid)] = full_name(endpoint.node_namespace, endpoint.node_name)
+            name = self._names.get(key, "")
+        return name
+
+    def nodes(self) -> list[str]:
+        """Full names of the nodes publishing the topic now."""
+        return sorted({full_name(e.node_namespace, e.node_name)
+                       for e in self._node.get_publishers_info_by_topic(self._topic)})

@@ -1,0 +1,261 @@
+"""The live loop's logic without ROS: the generator's playback, the simulator's stepping, start-up and pacing.
+
+The generator and the simulator are driven here exactly as their nodes drive them (a batch per
+wake-up, commands numbered as the middleware numbers them), and what they produce is checked
+against the offline simulation of the same set from the same start.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from finger_tap.loop.playback import NS, Player
+from finger_tap.loop.simulator_loop import FIRST_COMMAND_RETRY_NS, STALE_NS, SimulatorLoop
+from finger_tap.loop.stepper import Command, Stepper
+from finger_tap.model import default_plant, load_coefficients
+from finger_tap.optim import default_task
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANT = default_plant()
+TASK = default_task()
+SIX = load_coefficients(ROOT / "config" / "coefficients_6hz.yaml")
+TWO = load_coefficients(ROOT / "config" / "example_coefficients.yaml")
+MS = 1_000_000
+GENERATOR = "/excitation_generator"
+
+
+def played(player: Player, until_ns: int, step_ns: int = 10 * MS, start_ns: int = 0):
+    """Run the player's wake-ups every ``step_ns`` up to ``until_ns``: (schedule entries, commands)."""
+    entries, commands = [], []
+    for now in range(start_ns + step_ns, until_ns + 1, step_ns):
+        batch = player.due(now)
+        if batch is None:
+            continue
+        first = player.published - batch.stamps.size + 1
+        entries += [(len(commands), e) for e in batch.announcements]
+        commands += [Command(GENERATOR, first + k, (float(u[0]), float(u[1]))) for k, u in enumerate(batch.excitation)]
+    return [(k, _named(e)) for k, e in entries], commands
+
+
+def _named(entry):
+    from dataclasses import replace
+
+    return replace(entry, source=GENERATOR)
+
+
+def run_stepper(entries, commands, publish_every=1, join_at=0):
+    """A stepper fed as the node feeds it, from command number ``join_at`` on (0: it ran before the generator):
+    the latched schedule entry in force then, later entries as they come, one command per wake-up."""
+    stepper = Stepper(PLANT, TASK, MS, publish_every)
+    for k, e in entries:
+        if k <= join_at:
+            stepper.follow(e)
+    samples = []
+    for i, c in enumerate(commands[join_at:], start=join_at):
+        for k, e in entries:
+            if k == i and k > join_at:
+                stepper.follow(e)
+        stepper.receive([c])
+        samples += stepper.step()
+    return stepper, samples
+
+
+def offline_theta(excitation, stamps_s):
+    task = TASK.matching(excitation)
+    run = task.simulate(PLANT, excitation, t_end=float(stamps_s[-1]) + 1e-3)
+    return np.interp(stamps_s, run.t, run.theta)
+
+
+def test_the_first_grid_is_announced_and_samples_hold_the_series_at_their_middle():
+    player = Player(TASK, MS, desired_every=10)
+    player.play(SIX)
+    batch = player.due(7 * MS + 300)
+    (entry,) = batch.announcements
+    assert (entry.grid_origin_ns, entry.set_origin_ns, entry.first_sequence) == (7 * MS, 7 * MS, 1)
+    assert batch.stamps.tolist() == [7 * MS]
+    batch = player.due(30 * MS)
+    assert batch.announcements == () and batch.stamps[0] == 8 * MS and player.published == 24
+    np.testing.assert_allclose(batch.excitation, SIX.evaluate((batch.stamps - 7 * MS + MS / 2) * 1e-9), atol=1e-15)
+    assert (batch.stamps[batch.desired] % (10 * MS) == 0).all()  # desired on the grid of its own rate
+    phase = (batch.stamps[batch.desired] - 7 * MS) * 1e-9
+    np.testing.assert_allclose(batch.theta_d, 0.31 * np.sin(2 * math.pi * 6 * phase), atol=1e-15)
+
+
+def test_a_stall_or_time_going_back_restarts_the_grid_with_an_announcement():
+    player = Player(TASK, MS)
+    player.play(SIX)
+    player.due(10 * MS)
+    batch = player.due(10 * MS + 2 * NS)  # more than MAX_CATCH_UP
+    (entry,) = batch.announcements
+    assert entry.grid_origin_ns == 10 * MS + 2 * NS and entry.first_sequence == 2 and batch.stamps.size == 1
+    (entry,) = player.due(5 * MS).announcements  # backwards
+    assert entry.grid_origin_ns == 5 * MS and entry.first_sequence == 3
+
+
+@pytest.mark.parametrize("request_at_ms, boundary_ns", [(500, 501 * MS), (501, MS + round(4 * NS / 6)),
+                                                         (502, MS + round(4 * NS / 6))],
+                         ids=["just before", "exactly at", "just after"])
+def test_a_new_set_starts_at_the_next_period_boundary(request_at_ms, boundary_ns):
+    """6 Hz at 1 kHz from 1 ms: the third boundary (501 ms) is on the sample grid. A set requested before its
+    sample went out starts there; one requested once it went out (at, or just after) waits for the next
+    boundary (667.67 ms, between samples), where it takes over from the first sample whose hold interval's
+    middle is past it."""
+    player = Player(TASK, MS)
+    player.play(SIX)
+    player.due(MS)  # grid and set origin at 1 ms
+    player.due(request_at_ms * MS)
+    player.play(TWO)
+    batch = player.due(1200 * MS)
+    (switch,) = batch.announcements
+    assert switch.set_origin_ns == boundary_ns and switch.excitation is TWO
+    k = int(np.searchsorted(batch.stamps + MS // 2, boundary_ns, side="right"))  # first middle past it
+    new, old = batch.excitation[k], batch.excitation[k - 1] if k > 0 else None
+    np.testing.assert_allclose(new, TWO.evaluate((batch.stamps[k] + MS / 2 - boundary_ns) * 1e-9)[0], atol=1e-15)
+    if old is not None:  # the sample before still holds the old set, at the middle of its interval
+        np.testing.assert_allclose(old, SIX.evaluate((batch.stamps[k - 1] + MS / 2 - MS) * 1e-9)[0], atol=1e-15)
+
+
+def test_a_boundary_between_samples_goes_to_the_sample_whose_middle_is_past_it():
+    from dataclasses import replace
+
+    player = Player(TASK, MS)
+    player.play(replace(SIX, frequency=6.3))
+    player.due(MS)
+    player.play(TWO)
+    batch = player.due(400 * MS)
+    (switch,) = batch.announcements
+    boundary = MS + round(NS / 6.3)  # 159.73 ms after the origin
+    assert switch.set_origin_ns == boundary
+    k = int(np.searchsorted(batch.stamps, boundary - MS // 2))
+    first_new = batch.stamps[k]
+    assert first_new - MS / 2 <= boundary < first_new + MS / 2  # the middle of its interval is past the boundary
+    np.testing.assert_allclose(batch.excitation[k], TWO.evaluate((first_new + MS / 2 - boundary) * 1e-9)[0],
+                               atol=1e-15)
+
+
+def test_live_hold_follows_the_offline_simulation_from_the_start():
+    """Simulator first: the motion starts with the grid's first sample from the task's start and stays within
+    0.02 deg of the offline run (the hold of mid-interval samples is second order)."""
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, 3 * NS)
+    stepper, samples = run_stepper(entries, commands)
+    stamps = np.array([s.stamp_ns for s in samples])
+    assert stamps[0] == entries[0][1].grid_origin_ns and np.all(np.diff(stamps) == MS)
+    assert samples[0].state[1] == pytest.approx(2 * math.pi * 6.0 * 0.31)  # the task's start velocity
+    theta = np.array([s.state[0] for s in samples])
+    error = np.degrees(theta - offline_theta(SIX, (stamps - stamps[0]) * 1e-9))
+    assert np.sqrt(np.mean(error ** 2)) < 0.02, np.sqrt(np.mean(error ** 2))
+    assert stepper.counts["lost"] == stepper.counts["late"] == stepper.counts["before_start"] == 0
+
+
+def test_a_simulator_started_after_the_generator_starts_at_the_next_boundary_on_the_generators_clock():
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, 4 * NS)
+    join = 1234  # the simulator's first command: 1.234 s into the set, mid-period
+    stepper, samples = run_stepper(entries, commands, join_at=join)
+    origin = entries[0][1].set_origin_ns
+    assert samples[0].stamp_ns == origin + 1500 * MS  # the next boundary on the sample grid (3 periods = 0.5 s)
+    assert stepper.counts["before_start"] == 1500 - join
+    np.testing.assert_allclose(samples[0].state, TASK.matching(SIX).start_state(PLANT, SIX).array)
+    stamps = np.array([s.stamp_ns for s in samples])
+    theta = np.array([s.state[0] for s in samples])
+    error = np.degrees(theta - offline_theta(SIX, (stamps - stamps[0]) * 1e-9))
+    assert np.sqrt(np.mean(error ** 2)) < 0.02
+
+
+def test_commands_before_the_schedule_wait_for_it():
+    """Commands and the schedule arrive on different topics: commands that come first are kept until it does."""
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, NS)
+    stepper = Stepper(PLANT, TASK, MS)
+    stepper.receive(commands[:100])
+    assert stepper.step() == [] and not stepper.started
+    stepper.follow(entries[0][1])
+    stepper.receive(commands[100:])
+    late_schedule = stepper.step()
+    _, in_order = run_stepper(entries, commands)
+    assert [s.stamp_ns for s in late_schedule] == [s.stamp_ns for s in in_order]
+    np.testing.assert_array_equal(late_schedule[-1].state, in_order[-1].state)
+
+
+def test_lost_commands_are_held_over_and_foreign_ones_rejected():
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, NS)
+    kept = commands[:300] + commands[305:]  # 5 lost in transport
+    foreign = [Command("/someone_else", k + 1, (1.0, 1.0)) for k in range(50)]
+    stepper = Stepper(PLANT, TASK, MS)
+    stepper.follow(entries[0][1])
+    stepper.receive(kept[:100] + foreign + kept[100:] + kept[200:210])  # and 10 duplicates
+    samples = stepper.step()
+    assert stepper.counts["lost"] == 5 and stepper.counts["foreign"] == 50 and stepper.counts["late"] == 10
+    assert [s.stamp_ns for s in samples] == list(range(samples[0].stamp_ns, samples[-1].stamp_ns + 1, MS))
+    assert any("rejecting muscle_excitation from '/someone_else'" in e for e in stepper.take_events())
+
+
+def test_states_are_published_on_the_desired_grid_and_reset_restarts_at_a_boundary():
+    player = Player(TASK, MS, desired_every=10)
+    player.play(SIX)
+    entries, commands = played(player, 2 * NS, start_ns=3 * MS)
+    stepper, samples = run_stepper(entries, commands[:700], publish_every=10)
+    assert all(s.stamp_ns % (10 * MS) == 0 for s in samples[1:])
+    stepper.reset()
+    stepper.receive(commands[700:])
+    restarted = stepper.step()
+    origin = entries[0][1].set_origin_ns
+    assert restarted[0].stamp_ns == origin + 1000 * MS  # the first boundary on the grid after 0.7 s
+    np.testing.assert_allclose(restarted[0].state, TASK.matching(SIX).start_state(PLANT, SIX).array)
+
+
+def test_lockstep_moves_the_clock_on_by_windows_as_commands_are_used():
+    player = Player(TASK, MS)
+    player.play(SIX)
+    loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=0.0, publish_clock=True, window_ns=200 * MS)
+    assert loop.on_idle(0, ready=False).clock_ns is None  # no generator matched yet: no /clock
+    assert loop.on_idle(1, ready=True).clock_ns == MS
+    clock, wall, samples = MS, 10, []
+    for _ in range(20):  # the generator answers every /clock with the samples due up to it
+        batch = player.due(clock)
+        if batch is None:
+            break
+        for entry in batch.announcements:
+            loop.on_schedule(_named(entry))
+        first = player.published - batch.stamps.size + 1
+        out = loop.on_commands([Command(GENERATOR, first + k, tuple(u)) for k, u in enumerate(batch.excitation)],
+                               wall)
+        samples += out.samples
+        if out.clock_ns is not None:
+            clock = out.clock_ns
+        wall += 1
+    assert clock == MS + 20 * 200 * MS  # one window per exchange
+    assert samples[0].stamp_ns == MS and samples[-1].stamp_ns > clock - 400 * MS
+
+
+def test_paced_clock_waits_for_the_first_command_then_runs_and_holds_when_commands_stop():
+    loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=1.0, publish_clock=True, window_ns=200 * MS)
+    assert loop.on_tick(5 * NS, 0).clock_ns == MS  # frozen until commands come
+    out = loop.on_idle(5 * NS, ready=True)
+    out = loop.on_idle(5 * NS + FIRST_COMMAND_RETRY_NS + 1, ready=True)
+    assert out.clock_ns == 2 * MS and out.warnings  # the first samples were lost: time moves on by one period
+    player = Player(TASK, MS)
+    player.play(SIX)
+    batch = player.due(2 * MS)
+    loop.on_schedule(_named(batch.announcements[0]))
+    wall = 20 * NS
+    loop.on_commands([Command(GENERATOR, 1, tuple(batch.excitation[0]))], wall)
+    out = loop.on_tick(wall, 0)
+    assert [s.stamp_ns for s in out.samples] == [2 * MS, 3 * MS]
+    out = loop.on_tick(wall + STALE_NS + 100 * MS, 0)  # no command since: hold the last one up to the clock
+    assert loop.stepper.counts["held"] > 500 and out.samples[-1].stamp_ns <= out.clock_ns
+
+
+def test_lockstep_needs_the_clock():
+    with pytest.raises(ValueError, match="publish_clock"):
+        SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=0.0, publish_clock=False, window_ns=MS)
