@@ -192,11 +192,12 @@ def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list
         print(f"finger-tap bringup: {', '.join(group.processes)} running (logs in {args.run_dir}/); "
               f"{frequency:g} Hz, {pace}, {duration:g} s of motion", flush=True)
         finished = observer.spin_until(lambda: interrupted() or observer.simulated >= duration, args.timeout)
-        # a short lockstep run can end before discovery delivers the latched schedule to the observer:
-        # it still comes while the generator runs
-        observer.spin_until(lambda: interrupted() or bool(observer.schedule), SCHEDULE_WAIT)
     finally:
         early = group.exited()
+        if observer.received and not observer.schedule and not early:
+            # a short run (lockstep, or stopped at once) can end before discovery delivers the latched schedule
+            # to the observer: it still comes while the generator runs
+            observer.spin_until(lambda: bool(observer.schedule) or bool(group.exited()), SCHEDULE_WAIT)
         # the nodes first, the observer taking what they sent meanwhile; then the recorder, which takes it all
         nodes_only = [n for n in group.processes if recorder is None or n != recorder.executable]
         group.send(signal.SIGINT, nodes_only)
