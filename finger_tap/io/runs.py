@@ -119,10 +119,10 @@ def _find(topics: Mapping[str, TopicMessages], name: str) -> TopicMessages | Non
 
 
 def _stamped(topic: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(header stamp s, log time s, position[0] rad) of a JointState topic."""
+    """(header stamp s, log time s, position[0] rad) of a JointState topic (messages that lack them left out)."""
     c = topic.columns(["header.stamp.sec", "header.stamp.nanosec", "position[0]"])
     stamps = c["header.stamp.sec"] + 1e-9 * c["header.stamp.nanosec"]
-    return stamps, topic.log_time_array() * 1e-9, c["position[0]"]
+    return stamps, c["log_time"] * 1e-9, c["position[0]"]
 
 
 def run_from_topics(topics: Mapping[str, TopicMessages], time_base: TimeBase | None = None) -> RunData:
@@ -134,9 +134,11 @@ def run_from_topics(topics: Mapping[str, TopicMessages], time_base: TimeBase | N
     fields: dict[str, np.ndarray] = {}
     joints = _find(topics, "joint_states")
     if joints is not None:
-        stamps, logged, fields["theta"] = _stamped(joints)
-        time_base = time_base or TimeBase.estimate(stamps, logged)
-        fields["t"] = stamps - time_base.stamp_origin
+        stamps, logged, theta = _stamped(joints)
+        if stamps.size:
+            fields["theta"] = theta
+            time_base = time_base or TimeBase.estimate(stamps, logged)
+            fields["t"] = stamps - time_base.stamp_origin
     if time_base is None:
         first = min((t.log_times[0] for t in topics.values() if len(t)), default=0)
         time_base = TimeBase.of_log_times(first * 1e-9)
@@ -147,14 +149,15 @@ def run_from_topics(topics: Mapping[str, TopicMessages], time_base: TimeBase | N
     muscles = _find(topics, "muscle_states")
     if muscles is not None:
         c = muscles.columns([f"data[{k}]" for k in range(2 * len(MUSCLE_STATE_FIELDS))])
+        log_time = c.pop("log_time")
         table = np.column_stack(list(c.values())).reshape(-1, 2, len(MUSCLE_STATE_FIELDS))
-        fields["t_muscle"] = muscles.log_time_array() * 1e-9 - time_base.log_origin
+        fields["t_muscle"] = log_time * 1e-9 - time_base.log_origin
         for k, name in enumerate(MUSCLE_STATE_FIELDS):
             if name != "fiber_length":
                 fields[name] = table[:, :, k]
     cost = _find(topics, "tracking_cost")
     if cost is not None:
         c = cost.columns(["data[0]", "data[1]", "data[2]"])
-        fields["t_cost"] = cost.log_time_array() * 1e-9 - time_base.log_origin
+        fields["t_cost"] = c.pop("log_time") * 1e-9 - time_base.log_origin
         fields["cost"] = np.column_stack(list(c.values()))
     return RunData(time_base=time_base, **fields)
