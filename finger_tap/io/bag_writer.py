@@ -144,6 +144,7 @@ class BagWriter:
         self._new_chunk()
         self.missing: dict[str, int] = {}  #: set by the caller: messages the publishers sent that are not here
         self.stopped: DiskFullError | None = None  #: why writing stopped before close, if it did
+        self._stop_reason = ""
         self.finalized = False  #: the summary and footer are written
         self._closed = False
         builder = RecordBuilder()
@@ -181,7 +182,7 @@ class BagWriter:
         return BagSummary([TopicRecord(t.name, t.type_name, t.qos_yaml, t.type_hash, t.count)
                            for t in self._topics.values()],
                           self._start_ns or 0, self._end_ns, [self.path.name], dict(self.missing),
-                          str(self.stopped) if self.stopped else "")
+                          self._stop_reason)
 
     # ------------------------------------------------------------------ topics and messages
 
@@ -403,15 +404,16 @@ class BagWriter:
         self._new_chunk()  # what was not written yet (nothing, when allocated ahead) is given up
         held = sum(t.count for t in self._topics.values())
         reason = os.strerror(cause.errno) if cause is not None and cause.errno else "No space left on device"
+        span = f"{(self._end_ns - (self._start_ns or 0)) * 1e-9:.3f} s" if self._start_ns is not None else "0 s"
+        self._stop_reason = f"{reason}: recording stopped at {self._offset} bytes with {held} messages ({span})"
+        if dropped:
+            self._stop_reason += f"; the last {dropped} messages received could not be written"
         try:
             self._finish()
             state = "finalized"
         except _NoRoomError:
             state = "not finalized (no room for the summary: readable up to its last complete chunk)"
-        span = f"{(self._end_ns - (self._start_ns or 0)) * 1e-9:.3f} s" if self._start_ns is not None else "0 s"
-        lost = f"; the last {dropped} messages received could not be written" if dropped else ""
-        self.stopped = DiskFullError(errno.ENOSPC, f"{reason}: recording stopped at {self._offset} bytes; {self.path} "
-                                f"holds {held} messages ({span}), {state}{lost}")
+        self.stopped = DiskFullError(errno.ENOSPC, f"{self._stop_reason}; {self.path} is {state}")
         return self.stopped
 
     def _finish(self) -> None:
