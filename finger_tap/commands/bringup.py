@@ -65,26 +65,30 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=900.0, metavar="S",
                    help="wall seconds to wait for the whole run, solving included (default 900)")
     # --- recording and live view (finger_tap/io, docs/RECORDING.md) ---
-    p.add_argument("--record", metavar="FILE.mcap", help="also record every finger_tap topic (recorder node)")
+    p.add_argument("--record", metavar="BAG", help="also record every finger_tap topic (recorder node): a bag "
+                   "directory, as ros2 bag record -s mcap writes it, or a bare FILE.mcap")
     p.add_argument("--rerun", action="store_true",
                    help="also stream live to a Rerun viewer at 127.0.0.1:9876 (start one: rerun --bind 127.0.0.1)")
 
 
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
                    real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
-                   quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0) -> list[NodeProcess]:
+                   quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0,
+                   recorder: str = "") -> list[NodeProcess]:
     """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
     The motion starts once ``listeners`` joint_states subscribers are matched (the simulator's
-    ``wait_for_listeners``). The simulator takes the task from the generator's schedule.
+    ``wait_for_listeners``). The simulator takes the task from the generator's schedule. With ``recorder`` (its node
+    name) the simulator and the generator wait for it (:mod:`finger_tap.nodes.recorder_link`).
     """
+    link = {"wait_for_recorder": recorder} if recorder else {}
     return [
         NodeProcess("simulator", {"publish_clock": True, "real_time_factor": real_time_factor,
                                   "command_rate": rate, "publish_rate": publish_rate,
-                                  "wait_for_listeners": listeners}, params_file),
+                                  "wait_for_listeners": listeners, **link}, params_file),
         NodeProcess("excitation_generator", {"use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
-                                             "coefficients_file": coefficients or ""}, params_file),
+                                             "coefficients_file": coefficients or "", **link}, params_file),
         NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency,
                                   "solve_on_start": coefficients is None, "quick": quick,
                                   "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
@@ -146,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
     # the motion starts once the observer, the optimizer and a recorder all listen: none misses its start
     nodes = node_processes(params_file=params_file, frequency=frequency, coefficients=args.coefficients,
                            real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
-                           quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None))
+                           quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None),
+                           recorder="recorder" if recorder is not None and record is not None else "")
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
     import rclpy

@@ -24,6 +24,7 @@ from finger_tap.errors import InputError
 from finger_tap.loop.playback import NS, Player
 from finger_tap.model import Excitation, load_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
+from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.ros.messages import (
     ExcitationStream,
     MessageError,
@@ -51,6 +52,7 @@ class ExcitationGenerator(FingerTapNode):
                                          "desired_rate must be a whole number")
         path = self.declare("coefficients_file", "", "coefficient YAML (paper form) to start with; '' waits for "
                             "excitation_coefficients")
+        self.recorder = RecorderLink(self)
         self.parameters_done()
         every = round(rate / desired_rate)
         if every < 1 or abs(every * desired_rate - rate) > 1e-9 * rate:
@@ -101,6 +103,8 @@ class ExcitationGenerator(FingerTapNode):
             self.simulator_listens = self._clock_source_listens()  # a graph query: only until it holds
             if not self.simulator_listens:
                 return  # the samples stay due: sent once the simulator can receive them
+        if not self.recorder.listens(self.excitation_pub, self.desired_pub, self.schedule_pub):
+            return  # likewise until a recorder asked for listens
         batch = self.player.due(self.get_clock().now().nanoseconds)
         if batch is None:
             return

@@ -31,6 +31,7 @@ from finger_tap.loop.stepper import Sample, Stepper
 from finger_tap.model import Excitation
 from finger_tap.model.simulation import integrate_held, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
+from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.ros.graph import PublisherNames
 from finger_tap.ros.messages import (
     ExcitationStream,
@@ -66,6 +67,7 @@ class Simulator(FingerTapNode):
                                      "simulation time")
         self.listeners = self.declare("wait_for_listeners", 0, "with publish_clock: /clock, and so the motion, "
                                       "starts once joint_states has this many matched subscribers", low=0, high=1000)
+        self.recorder = RecorderLink(self)
         self.parameters_done()
         period = round(NS / command_rate)
         if rtf != 1.0 and not publish_clock:
@@ -143,7 +145,8 @@ class Simulator(FingerTapNode):
             if name := self._schedule_sources.of(self._schedule_info):
                 self.loop.on_schedule(replace(playback, source=name))
         ready = (self.excitation_sub.get_publisher_count() > 0
-                 and self.joint_pub.get_subscription_count() >= self.listeners)
+                 and self.joint_pub.get_subscription_count() >= self.listeners
+                 and self.recorder.listens(self.joint_pub, self.muscle_pub, self.clock_pub))
         self._publish(self.loop.on_idle(time.monotonic_ns(), ready))
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -169,7 +172,10 @@ class Simulator(FingerTapNode):
             self.get_logger().warning(line, throttle_duration_sec=10.0)
         if out.samples:
             self._publish_states(out.samples)
+            self.recorder.sent(len(out.samples))
         if out.clock_ns is not None and self.clock_pub is not None:
+            if self.loop.lockstep:  # the recorder keeps up: the loop never runs more than a window ahead of it
+                self.recorder.wait_taken(out.clock_ns, self.joint_pub, self.muscle_pub)
             self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(out.clock_ns, NS)
             self.clock_pub.publish(self._clock_msg)
 

@@ -1,0 +1,155 @@
+"""What a loop node does for its recorder, so that a recording holds every message from the motion's first sample.
+
+A publisher's messages reach a volatile subscriber only once the two are matched, and discovery
+can take seconds on a loaded machine: a recorder started first may still be unknown to a node
+that starts publishing (issue 11: ``muscle_excitation`` and ``desired_joint_states`` recorded from
+1.5 s after ``joint_states``). And in lockstep the loop runs as fast as it can: a recorder that
+falls behind by more than the DDS histories lost messages (8.4 % of joint_states at 1 kHz).
+
+:class:`RecorderLink` (parameter ``wait_for_recorder``: the recorder's node name, '' = none, the
+default) gives a node these calls:
+
+- :meth:`RecorderLink.listens`: whether the recorder subscribes to each of the node's publishers'
+  topics, each publisher has matched every compatible subscription the graph shows on its topic,
+  and the recorder's progress reaches this node. The simulator holds ``/clock`` (so, in
+  lockstep, the motion) and the generator its first samples until then.
+- :meth:`RecorderLink.sent` and :meth:`RecorderLink.wait_taken` (lockstep): before ``/clock``
+  moves on, wait until the recorder has taken every state sample sent before the previous step
+  (one window may be in flight, so a recorder that keeps up costs no waiting). The recorder
+  publishes what it has taken on ``<recorder>/progress`` (std_msgs/String ``topic=sequence``
+  pairs: the highest DDS publication sequence number taken per topic, or ``stopped``).
+  DDS acknowledgements would not do: a reliable reader acknowledges on receipt, not when the
+  recorder takes the message, and without a heartbeat in between an acknowledgement can take the
+  writer's heartbeat period (3 s with Fast DDS's defaults, measured: 0.05x real time).
+  A recorder that stops (disk full), leaves the graph, or does not move on within
+  :data:`WAIT_TIMEOUT` s is no longer waited for (the recording then says what it lacks).
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSCompatibility, QoSProfile, ReliabilityPolicy, qos_check_compatible
+from std_msgs.msg import String
+
+from finger_tap.nodes.common import FingerTapNode
+from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
+
+#: Wall seconds a lockstep step waits for the recorder to move on before it goes on without it.
+WAIT_TIMEOUT = 10.0
+#: The recorder's progress topic, relative to its node name.
+PROGRESS = "progress"
+#: What a stopped recorder publishes on its progress topic.
+STOPPED = "stopped"
+#: Progress: reliable, the latest only.
+PROGRESS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def progress_text(taken: dict[str, int]) -> str:
+    """The progress message of a recorder that has taken up to ``taken[topic]`` on each topic."""
+    return " ".join(f"{topic}={sequence}" for topic, sequence in sorted(taken.items()))
+
+
+def parse_progress(text: str) -> dict[str, int] | None:
+    """{topic: highest sequence taken} of a progress message; None for ``stopped``."""
+    if text.strip() == STOPPED:
+        return None
+    out = {}
+    for pair in text.split():
+        topic, _, sequence = pair.rpartition("=")
+        if topic and sequence.isdigit():
+            out[topic] = int(sequence)
+    return out
+
+
+class RecorderLink:
+    """A node's side of the recorder handshake (see the module docstring)."""
+
+    def __init__(self, node: FingerTapNode) -> None:
+        self.node = node
+        self.name = node.declare("wait_for_recorder", "", "node name of a recorder: the first samples wait until "
+                                 "it subscribes to this node's topics, and in lockstep /clock waits until it has "
+                                 "taken the states ('' = no recorder)")
+        self._listening = not self.name
+        self._given_up = not self.name
+        self._sent = 0
+        self._target = 0
+        self._clock_ns: int | None = None
+        self._taken: dict[str, int] = {}
+        self._progress = None
+        if self.name:
+            self._progress = node.create_subscription(String, f"{self.name}/{PROGRESS}", lambda _msg: None,
+                                                      PROGRESS_QOS, callback_group=PolledCallbackGroup())
+
+    def listens(self, *publishers: Publisher | None) -> bool:
+        """Whether the recorder (if any) subscribes to every one of ``publishers``, each is matched with every
+        compatible subscription the graph shows on its topic, and its progress reaches this node. Once true, it
+        stays true."""
+        if self._listening:
+            return True
+        if self._progress is None or self._progress.get_publisher_count() == 0:
+            return False
+        for pub in publishers:
+            if pub is None:
+                continue
+            subscriptions = self.node.get_subscriptions_info_by_topic(pub.topic_name)
+            if not any(s.node_name == self.name for s in subscriptions):
+                return False
+            compatible = sum(qos_check_compatible(pub.qos_profile, s.qos_profile)[0] != QoSCompatibility.ERROR
+                             for s in subscriptions)
+            if pub.get_subscription_count() < compatible:
+                return False
+        self._listening = True
+        self.node.get_logger().info(f"recorder '{self.name}' subscribes to "
+                                    + ", ".join(p.topic_name for p in publishers if p is not None))
+        return True
+
+    def sent(self, count: int) -> None:
+        """``count`` more messages went out on each of the publishers :meth:`wait_taken` waits for."""
+        self._sent += count
+
+    def wait_taken(self, clock_ns: int, *publishers: Publisher) -> None:
+        """Lockstep, before /clock moves on to ``clock_ns``: wait until the recorder has taken, on each of
+        ``publishers``' topics, every message sent before the previous step (one window in flight). A /clock sent
+        again with the same value is no step."""
+        if clock_ns == self._clock_ns:
+            return
+        self._clock_ns = clock_ns
+        target, self._target = self._target, self._sent
+        if self._given_up or target == 0:
+            return
+        topics = [p.topic_name for p in publishers]
+        deadline = time.monotonic() + WAIT_TIMEOUT
+        next_look = time.monotonic() + 1.0
+        while True:
+            self._read_progress()
+            if self._given_up or all(self._taken.get(t, 0) >= target for t in topics):
+                return
+            now = time.monotonic()
+            if now > deadline:
+                self._give_up(f"it has taken {min(self._taken.get(t, 0) for t in topics)} of {target} messages "
+                              f"after {WAIT_TIMEOUT:g} s")
+                return
+            if now > next_look:  # still there?
+                next_look = now + 1.0
+                if self._progress.get_publisher_count() == 0:
+                    self._give_up("it left")
+                    return
+            time.sleep(0.0005)
+
+    def _read_progress(self) -> None:
+        def take(msg: String, _info: dict) -> None:
+            taken = parse_progress(msg.data)
+            if taken is None:
+                self._give_up("it stopped recording")
+            else:
+                self._taken.update(taken)
+
+        take_waiting(self._progress, take)
+
+    def _give_up(self, why: str) -> None:
+        if not self._given_up:
+            self._given_up = True
+            self.node.get_logger().warning(f"lockstep no longer waits for recorder '{self.name}': {why} (the "
+                                           "recording says what it lacks)")
