@@ -28,7 +28,7 @@ import errno
 import os
 import struct
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from mcap.data_stream import RecordBuilder
@@ -143,6 +143,8 @@ class BagWriter:
         self._end_ns = 0
         self._new_chunk()
         self.missing: dict[str, int] = {}  #: set by the caller: messages the publishers sent that are not here
+        #: or, when set, asked whenever the metadata is written (the file can be finalized early, by a full disk)
+        self.missing_source: Callable[[], Mapping[str, int]] | None = None
         self.stopped: DiskFullError | None = None  #: why writing stopped before close, if it did
         self._stop_reason = ""
         self.finalized = False  #: the summary and footer are written
@@ -181,7 +183,8 @@ class BagWriter:
         """The bag metadata of what the file holds."""
         return BagSummary([TopicRecord(t.name, t.type_name, t.qos_yaml, t.type_hash, t.count)
                            for t in self._topics.values()],
-                          self._start_ns or 0, self._end_ns, [self.path.name], dict(self.missing),
+                          self._start_ns or 0, self._end_ns, [self.path.name],
+                          dict(self.missing_source() if self.missing_source is not None else self.missing),
                           self._stop_reason)
 
     # ------------------------------------------------------------------ topics and messages

@@ -125,6 +125,9 @@ class Recorder(Node):
                              "> 0 s")
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.bag = BagWriter(output, int(chunk_size), compression) if output else None
+        self.completeness = Completeness()
+        if self.bag is not None:
+            self.bag.missing_source = lambda: self.completeness.all_missing(sorted(self.received))
         self.live = None
         if live:
             from finger_tap.io.rerun_views import LiveStream
@@ -135,7 +138,6 @@ class Recorder(Node):
         self._confirmed: set[str] = set()  # topics whose subscription matches the publishers' offers
         self._polled = PolledCallbackGroup()
         self.received: Counter[str] = Counter()
-        self.completeness = Completeness()
         self.failed: DiskFullError | None = None
         # what has been taken, for a lockstep loop that waits for this node (finger_tap.nodes.recorder_link)
         self._progress = self.create_publisher(String, f"~/{PROGRESS}", PROGRESS_QOS)
@@ -252,7 +254,6 @@ class Recorder(Node):
         topics = sorted(self.received)
         missing = self.completeness.all_missing(topics)
         if self.bag is not None:
-            self.bag.missing = missing
             try:
                 self.bag.close()
             except DiskFullError as exc:
@@ -270,9 +271,13 @@ class Recorder(Node):
             print(line, flush=True)
         if self.bag is not None:
             lacks = sum(missing.values())
-            print(f"recorder: {sum(written.values())} messages -> {self.bag.layout.root}"
-                  + (f"; it lacks {lacks} messages the publishers sent (see its metadata)" if lacks else
-                     "; every message the publishers sent since it matched them"), flush=True)
+            if self.failed is not None:
+                note = "; stopped early (disk full): nothing after that is recorded"
+            elif lacks:
+                note = f"; it lacks {lacks} messages the publishers sent (see its metadata)"
+            else:
+                note = "; every message the publishers sent since it matched them"
+            print(f"recorder: {sum(written.values())} messages -> {self.bag.layout.root}{note}", flush=True)
 
 
 def main(args: list[str] | None = None) -> int:
