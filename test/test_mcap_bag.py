@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from fixtures.rosbags_check import check_recording
 from fixtures.synthetic import Samples, trajectory, write_bag
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -26,7 +27,9 @@ def samples() -> Samples:
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory, samples) -> tuple:
     path = tmp_path_factory.mktemp("bag") / "run.mcap"
-    return path, write_bag(path, samples, chunk_size=16 * 1024)
+    counts = write_bag(path, samples, chunk_size=16 * 1024)
+    assert check_recording(path) == counts
+    return path, counts
 
 
 def test_joint_state_definition_is_rosbag2_concatenation():

@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.rosbags_check import check_recording
 from fixtures.synthetic import trajectory
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader, ReaderError
 
 from finger_tap.io.mcap_bag import read_bag
 
@@ -91,6 +93,7 @@ def test_round_trip_under_sim_time(tmp_path, env):
     written = {topic.lstrip("/") if topic != "/clock" else topic: n for topic, n in
                ((c.topic, stats.channel_message_counts[c.id]) for c in reader.get_summary().channels.values())}
     assert written == counts, log
+    assert check_recording(path) == {f"/{t}" if t != "/clock" else t: n for t, n in counts.items()}
     joints = [(t, d) for topic, t, d in decoded if topic == "/joint_states"]
     np.testing.assert_array_equal([d.position[0] for _, d in joints], traj.theta)
     np.testing.assert_array_equal([d.effort[0] for _, d in joints], traj.muscle_torque)
@@ -124,6 +127,7 @@ def test_sigterm_mid_recording_finalizes_and_topic_list_is_honoured(tmp_path, en
         assert pub.poll() is None, "SIGTERM came after the publisher had finished"
     bag = read_bag(path)
     assert bag.complete
+    assert check_recording(path) == bag.counts()
     assert set(bag.topics) == {"/joint_states", "/muscle_states"}
     meta = bag.rosbag2_metadata()
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]} == \
@@ -142,6 +146,8 @@ def test_sigkill_leaves_complete_chunks_readable(tmp_path, env):
         published(pub)
     with open(path, "rb") as f, pytest.raises(Exception):  # noqa: B017 - no footer/summary: any mcap error
         make_reader(f).get_summary()
+    with pytest.raises(ReaderError, match="magic"):  # no footer: rosbags (like rosbag2) needs a finished file
+        Reader(path).open()
     bag = read_bag(path)
     assert not bag.complete and bag.rosbag2_metadata() is None
     theta = bag.topics["/joint_states"].columns(["position[0]"])["position[0]"]

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from fixtures.rosbags_check import check_recording
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
@@ -54,6 +55,7 @@ def test_recorded_bringup_matches_an_independent_subscriber(tmp_path, monkeypatc
         rclpy.try_shutdown(context=context)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "recorder: " in result.stdout and "exit status: recorder 0" in result.stdout, result.stdout
+    check_recording(path)
     with open(path, "rb") as f:
         recorded = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec): (m.position[0], m.velocity[0], m.effort[0])
                     for _, c, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(

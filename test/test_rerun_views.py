@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.rosbags_check import check_recording
 from fixtures.synthetic import Samples, trajectory, write_bag
 from test_recorder import process, published, publisher, recorder, ros_environment, stop
 
@@ -42,6 +43,7 @@ def bag_path(tmp_path_factory) -> Path:
     traj, task = trajectory(rate=1000.0, duration=2.0)
     path = tmp_path_factory.mktemp("bag") / "run.mcap"
     write_bag(path, Samples(traj, task), chunk_size=64 * 1024)
+    check_recording(path)
     return path
 
 
@@ -295,6 +297,7 @@ def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
         shares = screenshot(url, ARTIFACTS / "live_screenshot.png")
     assert min(shares.values()) > MIN_SHARE, shares
     # the file recorded alongside, through Rerun's own MCAP import
+    assert check_recording(mcap)["/joint_states"] == counts["joint_states"]
     rrd = tmp_path / "converted.rrd"
     rerun("mcap", "convert", str(mcap), "-o", str(rrd))
     verify(rrd)
