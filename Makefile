@@ -16,10 +16,12 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg
 run: $(STAMP)
 	$(BIN)/finger-tap bringup --coefficients config/coefficients_6hz.yaml --duration 3
 
-## Mesa's software Vulkan driver (Debian), for the headless Rerun screenshot test; quiet no-op once installed.
+## Debian packages of the viewer tests: Mesa's software Vulkan driver (headless Rerun screenshots) and Chromium (the
+## web viewer in a real browser); quiet no-op once installed.
+VIEWER_DEBS := mesa-vulkan-drivers chromium
 viewer-deps:
-	@dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || \
-		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers >/dev/null)
+	@dpkg -s $(VIEWER_DEBS) >/dev/null 2>&1 || \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(VIEWER_DEBS) >/dev/null)
 
 ## The tests, plus ruff.
 test: $(STAMP) viewer-deps

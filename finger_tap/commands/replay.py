@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import quote
 
 from finger_tap.errors import InputError
 
@@ -43,8 +44,9 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def web_url(port: int, grpc_port: int) -> str:
-    """The address that opens the web viewer on the served recording (not on Rerun's welcome page)."""
-    return f"http://{BIND}:{port}/?url=rerun+http://{BIND}:{grpc_port}/proxy"
+    """The address that opens the web viewer on the served recording (not on Rerun's welcome page), on 127.0.0.1
+    throughout (Rerun's own log line names localhost), the data URL encoded as Rerun encodes it."""
+    return f"http://{BIND}:{port}/?url=" + quote(f"rerun+http://{BIND}:{grpc_port}/proxy", safe="")
 
 
 def _report(bag: Bag, path: Path) -> int:
