@@ -52,7 +52,13 @@ def web_url(port: int, grpc_port: int) -> str:
 def _report(bag: Bag, path: Path) -> int:
     """Print what was read and, on stderr, what was skipped; the number of messages read."""
     counts = ", ".join(f"{t} {n}" for t, n in sorted(bag.counts().items()))
-    print(f"{path}: {counts or 'no messages'}")
+    if any("ends early" in p for p in bag.problems):
+        note = " (file ends early: complete records only)"
+    elif bag.problems or bag.lost:
+        note = " (damaged: intact parts only)"
+    else:
+        note = ""
+    print(f"{path}: {counts or 'no messages'}{note}")
     for line in bag.problems:
         print(f"warning: {path}: {line}", file=sys.stderr)
     if bag.lost:
