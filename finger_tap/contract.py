@@ -107,9 +107,11 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "simulator", "simu
 EXCITATION_COEFFICIENTS = Topic("excitation_coefficients", ARRAY, LATCHED, "optimizer",
                                 "a coefficient set for the generator to play from its next period boundary")
 TRACKING_COST = Topic("tracking_cost", ARRAY, SPARSE, "optimizer", "J1, J2, J over the last cycles")
+ROBOT_DESCRIPTION = Topic("robot_description", "std_msgs/msg/String", LATCHED, "simulator",
+                          "the finger's URDF (urdf/finger.urdf), for robot_state_publisher, RViz and Foxglove")
 
 #: Every topic of the contract, the ones a recording holds by default.
 TOPICS = (JOINT_STATES, DESIRED_JOINT_STATES, MUSCLE_EXCITATION, MUSCLE_STATES, EXCITATION_SCHEDULE,
-          EXCITATION_COEFFICIENTS, TRACKING_COST, CLOCK)
+          EXCITATION_COEFFICIENTS, TRACKING_COST, CLOCK, ROBOT_DESCRIPTION)
 #: Topics by their last name component.
 BY_BASE = {t.base: t for t in TOPICS}

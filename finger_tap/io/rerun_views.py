@@ -7,9 +7,10 @@
 of received messages as it comes.
 
 Views (:func:`blueprint`): theta_d vs theta; u and a of the flexor; of the extensor; tendon
-forces; fibre velocities; the cost J1, J2, J; and a 3D view of the finger: the segment rotating
-about the MCP joint (x forward, z up, flexion turns the tip down) and the two muscle lines coloured
-by activation (blue at 0 to red at 1). Drawing dimensions are illustrative only.
+forces; fibre velocities; the cost J1, J2, J; and a 3D view of the finger: the URDF the nodes
+publish on ``robot_description`` (``urdf/finger.urdf``, loaded with Rerun's URDF support), its
+joint ``mcp`` turned by the recorded angle (x forward, z up, flexion turns the tip down), the
+segment's axis, and the two muscle lines coloured by activation (blue at 0 to red at 1).
 """
 
 from __future__ import annotations
@@ -29,15 +30,21 @@ import rerun.blueprint as rrb
 from finger_tap.errors import InputError
 from finger_tap.io.mcap_bag import TopicMessages, message_definition
 from finger_tap.io.runs import RunData, TimeBase, run_from_topics
+from finger_tap.io.urdf import JOINT, urdf_path
 
 APPLICATION_ID = "finger_tap"
 TIMELINE = "sim_time"
-#: Drawing of the finger, m: segment length, hand length, muscle insertion and lever offsets.
+#: Drawing of the finger, m: segment length (the URDF's), hand length, muscle insertion and lever offsets.
 FINGER_LENGTH = 0.088
 HAND_LENGTH = 0.08
 INSERTION = 0.02
 LEVER = 0.01
 SEGMENT_COLOR = (230, 200, 170)
+#: The 3D view's camera, m: from the finger's left side, far enough back that the hand and the finger turned
+#: anywhere in the joint's range fit in the view's third of the window.
+EYE, LOOK_AT = (0.0, -0.4, 0.0), (0.0, 0.0, 0.0)
+#: Entity of the mcp joint's transforms (named frames metacarpal -> proximal_phalanx, as the URDF loader names them).
+JOINT_ENTITY = "finger/joints/mcp"
 
 #: entity -> (legend name, RGB) of every plotted series.
 SERIES = {
@@ -73,8 +80,8 @@ def blueprint() -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Spatial3DView(
                 origin="/finger", name="finger (MCP joint)",
-                eye_controls=rrb.archetypes.EyeControls3D(
-                    position=(-0.02, -0.3, 0.0), look_target=(-0.02, 0.0, 0.0), eye_up=(0.0, 0.0, 1.0)),
+                eye_controls=rrb.archetypes.EyeControls3D(  # from the side: the hand and the finger's whole range
+                    position=EYE, look_target=LOOK_AT, eye_up=(0.0, 0.0, 1.0)),
                 line_grid=rrb.archetypes.LineGrid3D(visible=True, spacing=0.02,
                                                     plane=rr.components.Plane3D((0.0, 1.0, 0.0))),
             ),
@@ -88,13 +95,27 @@ def blueprint() -> rrb.Blueprint:
 
 
 def log_styles(rec: rr.RecordingStream) -> None:
-    """Static series names and colours, and the 3D view's axes."""
+    """Static series names and colours, the 3D view's axes, and the finger's URDF."""
     for path, (name, color) in SERIES.items():
         rec.log(path, rr.SeriesLines(names=name, colors=color, widths=2.0), static=True)
     rec.log("finger", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("finger/hand", rr.LineStrips3D([[[-HAND_LENGTH, 0, 0], [0, 0, 0]]], colors=(150, 150, 150),
-                                            radii=0.004), static=True)
-    rec.log("finger/mcp", rr.Points3D([[0, 0, 0]], radii=0.006, colors=(255, 255, 255)), static=True)
+    tree = finger_urdf()
+    tree.log_urdf_to_recording(rec)
+    for name in ("segment", "flexor", "extensor"):  # drawn in the hand's frame, the URDF's root link
+        rec.log(f"finger/{name}", rr.CoordinateFrame(tree.root_link().name), static=True)
+
+
+def finger_urdf() -> rr.urdf.UrdfTree:
+    """The finger's URDF as Rerun loads it, under the ``finger`` entity."""
+    return rr.urdf.UrdfTree.from_file_path(urdf_path(), entity_path_prefix="finger")
+
+
+def joint_columns(theta: np.ndarray) -> rr.ComponentColumnList:
+    """Transform3D columns of the mcp joint at angles ``theta`` (rad, not clamped: the model has no limits)."""
+    joint = finger_urdf().get_joint_by_name(JOINT)
+    if joint is None:
+        raise InputError(f"{urdf_path()}: no joint named {JOINT!r}")
+    return joint.compute_transform_columns(np.asarray(theta, dtype=float).tolist(), clamp=False)
 
 
 def activation_colors(a: np.ndarray) -> np.ndarray:
@@ -138,12 +159,13 @@ def send_run(run: RunData, rec: rr.RecordingStream) -> None:
     for k, name in enumerate(("J1", "J2", "J")):
         _scalars(rec, f"plots/cost/{name}", run.t_cost, run.cost[:, k])
     if run.t.size:
+        rec.send_columns(JOINT_ENTITY, indexes=_time(run.t), columns=joint_columns(run.theta))
         segment, flexor, extensor = finger_strips(run.theta)
         a = run.activation_at(run.t)
         colors = (np.broadcast_to(np.array(SEGMENT_COLOR, np.uint8), (run.t.size, 3)),
                   activation_colors(a[:, 0]), activation_colors(a[:, 1]))
         for name, strips, radius, color in zip(("segment", "flexor", "extensor"), (segment, flexor, extensor),
-                                               (0.005, 0.002, 0.002), colors, strict=True):
+                                               (0.0015, 0.002, 0.002), colors, strict=True):
             columns = rr.LineStrips3D.columns(strips=strips, radii=np.full(run.t.size, radius), colors=color)
             rec.send_columns(f"finger/{name}", indexes=_time(run.t),
                              columns=columns.partition(np.ones(run.t.size, int)))

@@ -32,6 +32,7 @@ from finger_tap.model import Excitation
 from finger_tap.model.simulation import integrate_held, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
+from finger_tap.nodes.robot_description import publish_robot_description
 from finger_tap.ros.graph import PublisherNames
 from finger_tap.ros.messages import (
     ExcitationStream,
@@ -92,6 +93,7 @@ class Simulator(FingerTapNode):
                                                 offered(contract.MUSCLE_STATES))
         self.clock_pub = self.create_publisher(ClockMsg, contract.CLOCK.name, offered(contract.CLOCK)) \
             if publish_clock else None
+        self.robot_description = publish_robot_description(self)
         self._joint, self._muscle, self._clock_msg = joint_state_message(), muscle_states_message(), ClockMsg()
         self._excitations = ExcitationStream()
         self._sources = PublisherNames(self, contract.MUSCLE_EXCITATION.name)
