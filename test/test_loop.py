@@ -241,17 +241,37 @@ def test_lockstep_moves_the_clock_on_by_windows_as_commands_are_used():
 def test_paced_clock_waits_for_the_first_command_then_runs_and_holds_when_commands_stop():
     loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=1.0, publish_clock=True, window_ns=200 * MS)
     assert loop.on_tick(5 * NS, 0).clock_ns == MS  # frozen until commands come
-    out = loop.on_idle(5 * NS, ready=True)
-    out = loop.on_idle(5 * NS + FIRST_COMMAND_RETRY_NS + 1, ready=True)
-    assert out.clock_ns == 2 * MS and out.warnings  # the first samples were lost: time moves on by one period
+    loop.on_idle(5 * NS, ready=True)
+    out = loop.on_idle(5 * NS + 2 * FIRST_COMMAND_RETRY_NS, ready=True)
+    assert out.clock_ns == MS and not out.warnings  # the generator has nothing to play yet (waits for a solve)
     player = Player(TASK, MS)
     player.play(SIX)
+    batch = player.due(MS)
+    loop.on_schedule(_named(batch.announcements[0]))  # announced, but its first sample was lost
+    out = loop.on_idle(5 * NS + 3 * FIRST_COMMAND_RETRY_NS + 1, ready=True)
+    assert out.clock_ns == 2 * MS and out.warnings  # time moves on by one period: the generator sends more
     batch = player.due(2 * MS)
+    wall = 20 * NS
+    loop.on_commands([Command(GENERATOR, 2, tuple(batch.excitation[0]))], wall)
+    out = loop.on_tick(wall, 0)
+    assert out.samples == []  # the grid's second sample is no start: the motion waits for a period boundary
+    assert loop.stepper.counts["before_start"] == 1
+
+
+def test_paced_physics_follows_the_commands_up_to_the_clock_and_holds_when_they_stop():
+    loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=1.0, publish_clock=True, window_ns=200 * MS)
+    player = Player(TASK, MS)
+    player.play(SIX)
+    batch = player.due(MS)
     loop.on_schedule(_named(batch.announcements[0]))
     wall = 20 * NS
     loop.on_commands([Command(GENERATOR, 1, tuple(batch.excitation[0]))], wall)
     out = loop.on_tick(wall, 0)
-    assert [s.stamp_ns for s in out.samples] == [2 * MS, 3 * MS]
+    assert [s.stamp_ns for s in out.samples] == [MS, 2 * MS]  # the start, then the end of the first interval
+    batch = player.due(50 * MS)  # 49 more samples, but the clock has only moved 10 ms
+    loop.on_commands([Command(GENERATOR, 2 + k, tuple(u)) for k, u in enumerate(batch.excitation)], wall)
+    out = loop.on_tick(wall + 10 * MS, 0)
+    assert out.samples[-1].stamp_ns == out.clock_ns + MS == 12 * MS  # not beyond the clock
     out = loop.on_tick(wall + STALE_NS + 100 * MS, 0)  # no command since: hold the last one up to the clock
     assert loop.stepper.counts["held"] > 500 and out.samples[-1].stamp_ns <= out.clock_ns
 

@@ -14,8 +14,10 @@ Around a :class:`~finger_tap.loop.stepper.Stepper`:
   is left, so the generator sends the next window while the last one is integrated.
 
 Before the first command ``/clock`` is published only once the node says the generator
-(and any required listener) is matched; if the generator's first samples were lost anyway,
-time moves on by one period after :data:`FIRST_COMMAND_RETRY_NS` so it sends more.
+(and any required listener) is matched; if the generator announced a schedule but its first
+samples were lost anyway, time moves on by one period after :data:`FIRST_COMMAND_RETRY_NS`
+so it sends more (a generator with nothing to play yet, waiting for the optimizer's first
+solve, is not warned about).
 """
 
 from __future__ import annotations
@@ -113,7 +115,7 @@ class SimulatorLoop:
         if self._last_command is None:
             if not ready:
                 return out
-            if self._ready_at is None:
+            if self._ready_at is None or self.stepper.playback is None:  # nothing announced: nothing is lost yet
                 self._ready_at = wall_ns
             elif wall_ns - self._ready_at > FIRST_COMMAND_RETRY_NS:
                 out.warnings.append("no command since the generator matched: moving /clock on by one period")
