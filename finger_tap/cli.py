@@ -2,7 +2,8 @@
 
 Each subcommand lives in ``finger_tap.commands.<name>`` and provides ``HELP`` (one line),
 ``DESCRIPTION``, ``configure(parser)`` (its arguments) and ``run(args)``. Bad input
-(:class:`~finger_tap.errors.InputError`) exits with status 2 and a one-line message.
+(:class:`~finger_tap.errors.InputError`) exits with status 2 and a one-line message; a fault of
+the machine met on the way (a full disk) with status 1 and one line.
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"finger-tap {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine, not the input: a disk that fills up, a file removed underneath
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"finger-tap {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"finger-tap {args.command}: interrupted", file=sys.stderr)
         return 130

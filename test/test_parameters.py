@@ -112,3 +112,10 @@ def test_the_plant_is_packed_once_and_read_only():
     assert p.packed is p.packed
     with pytest.raises(ValueError):
         p.packed[0] = 1.0
+
+
+def test_numbers_are_read_as_ros_reads_them(tmp_path):
+    """YAML 1.2 (rcl's) floats: an exponent without a sign is a number, not the string PyYAML 1.1 would make."""
+    path = _write(tmp_path, "finger:\n  inertia: 6e-4\n  mass: 6.5e-2\nflexor:\n  max_isometric_force: 3.1e2")
+    plant = load_plant(path)
+    assert (plant.finger.inertia, plant.finger.mass, plant.flexor.max_isometric_force) == (6e-4, 0.065, 310.0)

@@ -22,6 +22,7 @@ from numba import njit
 
 from finger_tap.contract import MUSCLES
 from finger_tap.errors import InputError
+from finger_tap.model.yaml_file import read_yaml
 
 #: Samples per period used to check 0 <= u <= 1 "anywhere on the period".
 CHECK_SAMPLES = 4096
@@ -163,14 +164,7 @@ def excitation_from_mapping(doc: Any, order: int | None = None, source: str = "c
 
 def load_coefficients(path: str | Path, order: int | None = None) -> Excitation:
     """Read and validate a coefficient YAML file (paper form)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CoefficientError(f"coefficient file not found: {path}")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise CoefficientError(f"{path}: malformed YAML: {str(exc).splitlines()[0]}") from None
-    return excitation_from_mapping(doc, order, str(path))
+    return excitation_from_mapping(read_yaml(path, "coefficient file", CoefficientError), order, str(path))
 
 
 def save_coefficients(path: str | Path, excitation: Excitation, metrics: Mapping[str, Any] | None = None) -> None:

@@ -24,9 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from finger_tap.errors import InputError
+from finger_tap.model.yaml_file import read_yaml
 
 #: Sections of the shared file, in file order, and the layer that reads each.
 SECTION_OWNERS = {
@@ -124,17 +123,7 @@ def share_directories() -> list[Path]:
 def read_parameter_file(path: str | Path | None = None) -> dict[str, Any]:
     """The flattened ``{dotted name: value}`` of a parameter file (default: the installed one), unvalidated."""
     path = Path(path) if path is not None else default_parameters_path()
-    if not path.is_file():
-        raise ParameterError(f"parameter file not found: {path}" + (" (a directory)" if path.is_dir() else ""))
-    try:
-        document = yaml.safe_load(path.read_text())
-    except UnicodeDecodeError:
-        raise ParameterError(f"{path}: not a text file (expected ROS 2 parameter YAML)") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: malformed YAML: {str(exc).splitlines()[0]}") from None
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read: {exc.strerror}") from None
-    return flatten_ros_parameters(document, str(path))
+    return flatten_ros_parameters(read_yaml(path, "parameter file", ParameterError), str(path))
 
 
 def flatten_ros_parameters(document: Any, source: str = "parameters") -> dict[str, Any]:

@@ -168,10 +168,24 @@ class Plant:
         return array
 
 
-def plant_from_dict(flat: Mapping[str, Any], source: str = "parameters") -> Plant:
-    """Validated :class:`Plant` from ``{dotted name: value}``; missing keys take defaults, ``task.*`` is ignored."""
-    values = validated(flat, PLANT_SCHEMA, source)
-    plant = Plant(**{name: cls(**nested(values, name)) for name, cls in _SECTIONS.items()})
+#: Largest |lambda h| of the finger's joint mode the fixed step may take (RK4 is stable to 2.8 on the imaginary
+#: axis; the fibre's mode is substepped at the same limit, see finger_tap.model.dynamics.STABLE_LAMBDA_H).
+JOINT_LAMBDA_H = 2.0
+
+
+def joint_frequency(plant: Plant) -> float:
+    """The finger's fastest joint mode, rad/s: sqrt(sum r^2 F_max k_lin / l_s / I), the tendons as springs.
+
+    A stiff tendon (large F_max, short slack length) on a light finger makes the joint a
+    fast oscillator; the fixed step must resolve it.
+    """
+    k = sum(m.moment_arm ** 2 * m.max_isometric_force * plant.tendon_linear_stiffness / m.tendon_slack_length
+            for m in (plant.flexor, plant.extensor))
+    return math.sqrt(k / plant.finger.inertia)
+
+
+def _check_joint(plant: Plant, source: str) -> None:
+    """The parameters jointly: each path longer than its tendon at theta = 0, and a joint mode the step resolves."""
     for name in ("flexor", "extensor"):
         m: Musculotendon = getattr(plant, name)
         if m.musculotendon_length_at_zero <= m.tendon_slack_length:
@@ -179,6 +193,22 @@ def plant_from_dict(flat: Mapping[str, Any], source: str = "parameters") -> Plan
                 f"{source}: '{name}.tendon_slack_length' must be shorter than the musculotendon path at theta = 0 "
                 f"(< {name}.musculotendon_length_at_zero = {m.musculotendon_length_at_zero:g} m), "
                 f"got {m.tendon_slack_length:g} m")
+    omega = joint_frequency(plant)
+    step = plant.simulation.time_step
+    if omega * step > JOINT_LAMBDA_H:
+        inertia = plant.finger.inertia * (omega * step / JOINT_LAMBDA_H) ** 2
+        raise ParameterError(
+            f"{source}: 'finger.inertia' {plant.finger.inertia:g} kg m^2 with these tendons (max_isometric_force, "
+            f"tendon_slack_length, moment_arm) makes a joint mode of {omega:.4g} rad/s that "
+            f"'simulation.time_step' {step:g} s cannot resolve (needs time_step <= {JOINT_LAMBDA_H / omega:.3g} s, "
+            f"or finger.inertia >= {inertia:.3g} kg m^2)")
+
+
+def plant_from_dict(flat: Mapping[str, Any], source: str = "parameters") -> Plant:
+    """Validated :class:`Plant` from ``{dotted name: value}``; missing keys take defaults, ``task.*`` is ignored."""
+    values = validated(flat, PLANT_SCHEMA, source)
+    plant = Plant(**{name: cls(**nested(values, name)) for name, cls in _SECTIONS.items()})
+    _check_joint(plant, source)
     return plant
 
 

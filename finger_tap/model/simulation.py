@@ -14,13 +14,15 @@ the reference are the caller's (:class:`finger_tap.optim.task.Task` makes both).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, prange
 
+from finger_tap.errors import InputError
 from finger_tap.model import layout as L
 from finger_tap.model.dynamics import joint_torque, rk4_step
 from finger_tap.model.excitation import Excitation
@@ -60,10 +62,36 @@ class TimeGrid:
         """Times of the RK4 stages: every half step, 2 n + 1 values, s."""
         return np.arange(2 * self.n_steps + 1) * (0.5 * self.step)
 
+    def segments(self, max_steps: int) -> list[tuple[int, int]]:
+        """(first step, last step) of consecutive stretches of at most ``max_steps`` steps, each a whole number of
+        output strides, covering the grid."""
+        length = max(self.stride, max_steps // self.stride * self.stride)
+        return [(k, min(k + length, self.n_steps)) for k in range(0, self.n_steps, length)]
+
+    def stage_times_of(self, first: int, last: int) -> np.ndarray:
+        """The stage times of steps ``first`` to ``last`` (their ends included), s: as :attr:`stage_times` there."""
+        return np.arange(2 * first, 2 * last + 1) * (0.5 * self.step)
+
     @property
     def output_times(self) -> np.ndarray:
         """Times of the stored samples, s."""
         return np.arange(self.n_steps // self.stride + 1) * (self.step * self.stride)
+
+
+class SimulationError(InputError):
+    """The state became non-finite: the plant, the start or the excitation is outside what the model handles."""
+
+
+def check_finite(states: np.ndarray, t: np.ndarray, *costs: float) -> None:
+    """Raise :class:`SimulationError` naming the first sample (time, state) that is not finite."""
+    if np.isfinite(states[-1]).all() and all(math.isfinite(c) for c in costs):
+        return
+    bad = int(np.argmax(~np.isfinite(states).all(axis=1))) if not np.isfinite(states).all() else len(t) - 1
+    last = states[max(bad - 1, 0)]
+    raise SimulationError(
+        f"the state became non-finite at t = {t[bad]:.6g} s (last finite: theta {last[0]:.4g} rad, omega "
+        f"{last[1]:.4g} rad/s, fibre lengths {last[4]:.4g}, {last[5]:.4g} m): the start, the excitation or the "
+        "plant is outside the range the model handles")
 
 
 @dataclass(frozen=True)
@@ -113,9 +141,11 @@ class Trajectory:
             self.fiber_length, self.fiber_velocity, self.tendon_force,
         ])
 
-    def write_csv(self, path) -> None:
-        """CSV with a header row of :attr:`CSV_COLUMNS`, SI units."""
-        np.savetxt(path, self.table(), delimiter=",", header=",".join(self.CSV_COLUMNS), comments="", fmt="%.10g")
+    def write_csv(self, file, header: bool = True) -> None:
+        """CSV rows of :attr:`table` (SI units) to an open text file or a path, after a header row of
+        :attr:`CSV_COLUMNS` unless ``header`` is False (the later segments of a long run)."""
+        np.savetxt(file, self.table(), delimiter=",", header=",".join(self.CSV_COLUMNS) if header else "",
+                   comments="", fmt="%.10g")
 
 
 @njit(cache=True, error_model="numpy")
@@ -239,27 +269,62 @@ def muscle_outputs(plant: Plant, states: np.ndarray):
     return _muscle_outputs(plant.packed, np.ascontiguousarray(states, dtype=float).reshape(-1, 6))
 
 
+#: Steps integrated per segment of a long run: its memory (excitation basis, states) is about 30 MB at most.
+SEGMENT_STEPS = 100_000
+
+
 def simulate(plant: Plant, excitation: Excitation, start: State, t_end: float, dt_out: float | None = None,
              reference: Reference | None = None) -> Trajectory:
     """Simulate the finger driven by ``excitation`` from ``start`` for ``t_end`` s.
 
     ``dt_out`` (s) sets the output spacing (default: every step); with ``reference`` the run
-    is also scored against that angle (``Trajectory.tracking``, J2).
+    is also scored against that angle (``Trajectory.tracking``, J2). Raises
+    :class:`SimulationError` if the state becomes non-finite.
     """
+    parts = list(simulate_segments(plant, excitation, start, t_end, dt_out, reference))
+    if len(parts) == 1:
+        return parts[0]
+    return join(parts)
+
+
+def simulate_segments(plant: Plant, excitation: Excitation, start: State, t_end: float,
+                      dt_out: float | None = None, reference: Reference | None = None,
+                      max_steps: int = SEGMENT_STEPS) -> Iterator[Trajectory]:
+    """:func:`simulate` as consecutive segments of at most ``max_steps`` steps, so a long run needs the memory of
+    one segment: each is a Trajectory of its own samples (the first includes t = 0, the others start one
+    sample after the previous end) whose ``effort`` and ``tracking`` are the means over the run so far."""
     grid = TimeGrid.make(float(t_end), plant.simulation.time_step, dt_out)
-    u = excitation.evaluate(grid.stage_times)
-    steps = grid.stage_times[::2]
-    theta_ref = reference.angle(steps) if reference is not None else np.zeros(steps.size)
     p = plant.packed
-    states = np.empty((grid.n_steps // grid.stride + 1, 6))
-    j1, j2 = _integrate(p, u, grid.step, start.array, theta_ref, reference.scale if reference else 1.0, states,
-                        grid.stride)
-    t = grid.output_times
-    v, f, torque = _muscle_outputs(p, states)
-    return Trajectory(
-        t=t, theta=states[:, 0], omega=states[:, 1],
-        excitation=u[:: 2 * grid.stride], activation=states[:, 2:4], fiber_length=states[:, 4:6],
-        fiber_velocity=v, tendon_force=f, muscle_torque=torque, effort=j1,
-        theta_desired=reference.angle(t) if reference is not None else None,
-        tracking=j2 if reference is not None else None,
-    )
+    x0 = start.array
+    effort = tracking = 0.0
+    for first, last in grid.segments(max_steps):
+        stages = grid.stage_times_of(first, last)
+        u = excitation.evaluate(stages)
+        steps = stages[::2]
+        theta_ref = reference.angle(steps) if reference is not None else np.zeros(steps.size)
+        states = np.empty(((last - first) // grid.stride + 1, 6))
+        j1, j2 = _integrate(p, u, grid.step, x0, theta_ref, reference.scale if reference else 1.0, states,
+                            grid.stride)
+        t = np.arange(first // grid.stride, last // grid.stride + 1) * (grid.step * grid.stride)
+        check_finite(states, t, j1, j2)
+        # the segment's means weighted into the run's (the trapezoid integrals add up)
+        effort = (effort * first + j1 * (last - first)) / last
+        tracking = (tracking * first + j2 * (last - first)) / last
+        v, f, torque = _muscle_outputs(p, states)
+        keep = slice(0 if first == 0 else 1, None)
+        yield Trajectory(
+            t=t[keep], theta=states[keep, 0], omega=states[keep, 1],
+            excitation=u[:: 2 * grid.stride][keep], activation=states[keep, 2:4], fiber_length=states[keep, 4:6],
+            fiber_velocity=v[keep], tendon_force=f[keep], muscle_torque=torque[keep], effort=effort,
+            theta_desired=reference.angle(t[keep]) if reference is not None else None,
+            tracking=tracking if reference is not None else None,
+        )
+        x0 = states[-1]
+
+
+def join(parts: list[Trajectory]) -> Trajectory:
+    """One trajectory of consecutive segments (:func:`simulate_segments`)."""
+    last = parts[-1]
+    arrays = {f.name: np.concatenate([getattr(part, f.name) for part in parts])
+              for f in dataclasses.fields(Trajectory) if isinstance(getattr(last, f.name), np.ndarray)}
+    return Trajectory(**arrays, effort=last.effort, tracking=last.tracking)

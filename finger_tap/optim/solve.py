@@ -28,6 +28,7 @@ from threadpoolctl import threadpool_limits
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation, Plant
+from finger_tap.model.simulation import SimulationError
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
 from finger_tap.optim.global_search import cma_search
 from finger_tap.optim.guess import feedforward_guess
@@ -155,6 +156,9 @@ class _Solve:
         if initial is not None:
             pool.append(repair(initial.linear, self.task.fourier_order).ravel())
         costs = self.objective.costs(np.array(pool))
+        if not np.isfinite(costs).all():
+            raise SimulationError(f"the simulation of the initial guess at {self.task.frequency:g} Hz is not finite: "
+                                  "the plant or the task is outside the range the model handles")
         self.say(f"initial guess J = {costs.min():.6g}")
         return list(zip(costs.tolist(), pool, strict=True))
 
