@@ -11,21 +11,31 @@
   <maintainer email="finger-tap@example.org">finger_tap developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS packages -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- Python packages: rosdistro keys, and pip keys from rosdep/finger_tap.yaml where rosdistro has none -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-cma-pip</exec_depend>
+  <exec_depend>python3-rerun-sdk-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -30,9 +30,10 @@ def files(tmp_path):
     readonly = tmp_path / "readonly"
     readonly.mkdir()
     readonly.chmod(0o555)
-    for name, body in {"light.yaml": "finger:\n  inertia: 1.0e-12", "huge.yaml": "flexor:\n  max_isometric_force: 1.0e12",
-                       "slack.yaml": "extensor:\n  tendon_slack_length: 1.0e-9", "typo.yaml": "fingr:\n  mass: 1.0",
-                       "range.yaml": "task:\n  cycles: 0"}.items():
+    bodies = {"light.yaml": "finger:\n  inertia: 1.0e-12", "huge.yaml": "flexor:\n  max_isometric_force: 1.0e12",
+              "slack.yaml": "extensor:\n  tendon_slack_length: 1.0e-9", "typo.yaml": "fingr:\n  mass: 1.0",
+              "range.yaml": "task:\n  cycles: 0"}
+    for name, body in bodies.items():
         (tmp_path / name).write_text(PARAMS + "".join(f"    {line}\n" for line in body.splitlines()))
     yield tmp_path
     readonly.chmod(0o755)
