@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.loop.playback import NS, Player
+from finger_tap.loop.playback import CLOCK_RESET_NS, NS, Player
 from finger_tap.loop.simulator_loop import FIRST_COMMAND_RETRY_NS, STALE_NS, SimulatorLoop
 from finger_tap.loop.stepper import Command, Stepper
 from finger_tap.model import default_plant, load_coefficients
@@ -85,15 +85,20 @@ def test_the_first_grid_is_announced_and_samples_hold_the_series_at_their_middle
     np.testing.assert_allclose(batch.theta_d, 0.31 * np.sin(2 * math.pi * 6 * phase), atol=1e-15)
 
 
-def test_a_stall_or_time_going_back_restarts_the_grid_with_an_announcement():
+def test_a_stall_restarts_the_grid_and_time_going_back_is_waited_out_unless_it_was_reset():
     player = Player(TASK, MS)
     player.play(SIX)
     player.due(10 * MS)
     batch = player.due(10 * MS + 2 * NS)  # more than MAX_CATCH_UP
     (entry,) = batch.announcements
     assert entry.grid_origin_ns == 10 * MS + 2 * NS and entry.first_sequence == 2 and batch.stamps.size == 1
-    (entry,) = player.due(5 * MS).announcements  # backwards
-    assert entry.grid_origin_ns == 5 * MS and entry.first_sequence == 3
+    last = batch.stamps[-1]
+    assert player.due(5 * MS, wall_ns=0) is None  # another /clock publisher, back in time: nothing published
+    assert player.due(last + 5 * MS, wall_ns=NS).stamps[0] == last + MS  # the right time again: no gap, no restart
+    assert "went backwards" in player.events[0]
+    assert player.due(7 * MS, wall_ns=10 * NS) is None
+    (entry,) = player.due(8 * MS, wall_ns=10 * NS + CLOCK_RESET_NS).announcements  # behind for 2 s: a reset
+    assert entry.grid_origin_ns == 8 * MS and "reset" in player.events[-1]
 
 
 @pytest.mark.parametrize("request_at_ms, boundary_ns", [(500, 501 * MS), (501, MS + round(4 * NS / 6)),

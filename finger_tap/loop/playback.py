@@ -5,8 +5,8 @@ ns); sample k holds over [t_k, t_k + T) and its value is the series at the middl
 interval, so the simulator's zero-order hold has no half-sample lag. Each call of
 :meth:`Player.due` publishes every sample due since the last one (a batch after a late
 wake-up, or a lockstep ``/clock`` jump of a whole window; never a gap). A grid restarts at
-"now" on the first sample, after a stall longer than :data:`MAX_CATCH_UP`, or when time
-goes backwards.
+"now" on the first sample, after a stall longer than :data:`MAX_CATCH_UP`, or after the clock
+was reset; a clock that goes backwards only for a while is waited out (stamps never run back).
 
 A new coefficient set takes effect at the next period boundary of the running one (a
 sample belongs to the new set when the middle of its hold interval is past the boundary);
@@ -29,6 +29,8 @@ from finger_tap.optim.task import Task
 NS = 1_000_000_000
 #: Largest catch-up batch, s of samples; a longer stall, or time going backwards, restarts the grid at "now".
 MAX_CATCH_UP = 1.0
+#: The node clock behind the last published sample for this long (steady clock) is a reset, not a fault, ns.
+CLOCK_RESET_NS = 2 * NS
 #: A stamp within this of a period boundary is on it, ns (boundaries are rounded to whole ns).
 ON_BOUNDARY_NS = 1000
 
@@ -111,6 +113,8 @@ class Player:
         self.pending: tuple[Excitation, State | None] | None = None
         self.next_index: int | None = None  #: next sample k (at k T) to publish
         self.published = 0  #: muscle_excitation messages published so far (the next one is number published + 1)
+        self.events: list[str] = []  #: log lines for the node (it drains them)
+        self._behind_since: int | None = None
 
     def play(self, excitation: Excitation, start: State | None = None) -> None:
         """Queue a set: it starts at the next period boundary of the running one, or with the first sample."""
@@ -118,14 +122,33 @@ class Player:
             excitation = replace(excitation, amplitude=self.task.amplitude)
         self.pending = (excitation, start)
 
-    def due(self, now_ns: int) -> Batch | None:
-        """Every sample with t_k <= ``now_ns`` not yet published (None: nothing to publish)."""
+    def due(self, now_ns: int, wall_ns: int = 0) -> Batch | None:
+        """Every sample with t_k <= ``now_ns`` not yet published (None: nothing to publish).
+
+        ``wall_ns`` (a steady clock) times how long the node clock has been behind the last
+        sample published: behind for less than :data:`CLOCK_RESET_NS` it is a fault (another
+        ``/clock`` publisher) and nothing is published until time passes that sample again, so
+        stamps never run backwards; behind for longer, the clock was reset (its source
+        restarted) and a new grid starts there.
+        """
         if (self.active is None and self.pending is None) or now_ns <= 0:
             return None
         due = now_ns // self.period  # last k with t_k <= now
         announcements: list[Playback] = []
-        if self.next_index is None or not 0 <= due - self.next_index + 1 <= MAX_CATCH_UP * NS / self.period:
-            announcements.append(self._new_grid(due))  # first sample, a stall too long to catch up, or time went back
+        if self.next_index is not None and due < self.next_index - 1:  # time went backwards
+            if self._behind_since is None:
+                self._behind_since = wall_ns
+                self.events.append(f"time went backwards from {(self.next_index - 1) * self.period * 1e-9:.6f} s to "
+                                   f"{now_ns * 1e-9:.6f} s (another /clock publisher?): waiting for it to pass the "
+                                   "last sample")
+            if wall_ns - self._behind_since < CLOCK_RESET_NS:
+                return None
+            self.events.append(f"the clock stayed behind for {CLOCK_RESET_NS * 1e-9:g} s: it was reset; a new grid "
+                               f"starts at {now_ns * 1e-9:.6f} s")
+            self.next_index = None
+        self._behind_since = None
+        if self.next_index is None or due - self.next_index + 1 > MAX_CATCH_UP * NS / self.period:
+            announcements.append(self._new_grid(due))  # the first sample, or a stall too long to catch up
         if due < self.next_index:
             return None
         stamps = np.arange(self.next_index, due + 1, dtype=np.int64) * self.period

@@ -12,6 +12,7 @@ latched ``excitation_coefficients``; a new set starts at the next period boundar
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType, JumpThreshold
@@ -101,7 +102,10 @@ class ExcitationGenerator(FingerTapNode):
             self.simulator_listens = self._clock_source_listens()  # a graph query: only until it holds
             if not self.simulator_listens:
                 return  # the samples stay due: sent once the simulator can receive them
-        batch = self.player.due(self.get_clock().now().nanoseconds)
+        batch = self.player.due(self.get_clock().now().nanoseconds, time.monotonic_ns())
+        for line in self.player.events:
+            self.get_logger().warning(line)
+        self.player.events.clear()
         if batch is None:
             return
         for playback in batch.announcements:

@@ -31,7 +31,7 @@ from finger_tap.loop.stepper import Sample, Stepper
 from finger_tap.model import Excitation
 from finger_tap.model.simulation import integrate_held, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
-from finger_tap.ros.graph import PublisherNames
+from finger_tap.ros.graph import PublisherNames, full_name
 from finger_tap.ros.messages import (
     ExcitationStream,
     MessageError,
@@ -46,6 +46,8 @@ from finger_tap.ros.qos import POLLED, offered
 NS = 1_000_000_000
 #: Housekeeping period (/clock before the first command, retries, warnings), s of wall time.
 IDLE_PERIOD = 0.02
+#: Idle calls between two checks for other /clock publishers (a graph query).
+CLOCK_CHECK_EVERY = 50
 
 
 class Simulator(FingerTapNode):
@@ -95,6 +97,9 @@ class Simulator(FingerTapNode):
         self._sources = PublisherNames(self, contract.MUSCLE_EXCITATION.name)
         self._schedule_sources = PublisherNames(self, contract.EXCITATION_SCHEDULE.name)
         self._schedule_info: dict | None = None  #: MessageInfo of the last schedule entry
+        self._clock_sources = PublisherNames(self, contract.CLOCK.name)
+        self._foreign_clocks: set[str] = set()  #: other nodes publishing /clock, reported once each
+        self._idle_calls = 0
         paced = rtf > 0.0  # paced, the tick takes the commands (no executor wake-up per command)
         self.excitation_sub = self.create_subscription(
             Float64MultiArray, contract.MUSCLE_EXCITATION.name, self.on_excitation,
@@ -145,6 +150,19 @@ class Simulator(FingerTapNode):
         ready = (self.excitation_sub.get_publisher_count() > 0
                  and self.joint_pub.get_subscription_count() >= self.listeners)
         self._publish(self.loop.on_idle(time.monotonic_ns(), ready))
+        self._idle_calls += 1
+        if self.clock_pub is not None and self._idle_calls % CLOCK_CHECK_EVERY == 0:
+            self._check_clock_publishers()
+
+    def _check_clock_publishers(self) -> None:
+        """Report every other node that publishes /clock: simulation time is this node's, theirs corrupts it."""
+        me = full_name(self.get_namespace(), self.get_name())
+        others = set(self._clock_sources.nodes()) - {me}
+        for name in sorted(others - self._foreign_clocks):
+            self.get_logger().error(f"'{name}' also publishes /clock: simulation time is this node's; every node on "
+                                    "sim time now sees two time lines (stop it). The generator waits while its "
+                                    "clock runs behind, so stamps stay in order")
+        self._foreign_clocks = others
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """~/reset: restart the motion from the start state at the next period boundary."""

@@ -39,7 +39,7 @@ class Observer(Node):
         super().__init__(name)
         self.rejections = Rejections(self.get_logger())
         self._joint_stamps = StreamHistory(capacity, 1, np.int64)
-        self._joint = StreamHistory(capacity, 2)  #: theta rad, arrival (time.monotonic() s)
+        self._joint = StreamHistory(capacity, 3)  #: theta rad, omega rad/s, arrival (time.monotonic() s)
         self._desired_stamps = StreamHistory(capacity, 1, np.int64)
         self._desired = StreamHistory(capacity, 1)  #: theta_d rad
         self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry), the last 100
@@ -61,23 +61,24 @@ class Observer(Node):
         drain(self.joint_sub, msg, self._add_joint)
 
     def _add_joint(self, msg: JointState) -> None:
-        self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, time.monotonic())
+        self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, True, time.monotonic())
 
     def _on_desired(self, msg: JointState) -> None:
         drain(self.desired_sub, msg, self._add_desired)
 
     def _add_desired(self, msg: JointState) -> None:
-        self._add(contract.DESIRED_JOINT_STATES.name, msg, self._desired_stamps, self._desired)
+        self._add(contract.DESIRED_JOINT_STATES.name, msg, self._desired_stamps, self._desired, False)
 
-    def _add(self, topic: str, msg: JointState, stamps: StreamHistory, values: StreamHistory, *extra: float) -> None:
-        """Keep the stamp and angle of a checked JointState (and ``extra`` beside the angle); count a bad one."""
+    def _add(self, topic: str, msg: JointState, stamps: StreamHistory, values: StreamHistory, velocity: bool,
+             *extra: float) -> None:
+        """Keep the stamp and angle (and velocity, and ``extra``) of a checked JointState; count a bad one."""
         try:
-            stamp, theta, _ = decode_joint_state(msg)
+            stamp, theta, omega = decode_joint_state(msg)
         except MessageError as exc:
             self.rejections.reject(topic, exc)
             return
         stamps.append(stamp)
-        values.append(theta, *extra)
+        values.append(theta, *((omega,) if velocity else ()), *extra)
 
     def _on_schedule(self, msg: Float64MultiArray) -> None:
         try:
@@ -102,9 +103,14 @@ class Observer(Node):
         return self._joint.rows[:, 0]
 
     @property
+    def omega(self) -> np.ndarray:
+        """joint_states velocities kept, rad/s."""
+        return self._joint.rows[:, 1]
+
+    @property
     def arrivals(self) -> np.ndarray:
         """time.monotonic() at the reception of each kept joint_states, s."""
-        return self._joint.rows[:, 1]
+        return self._joint.rows[:, 2]
 
     @property
     def desired(self) -> tuple[np.ndarray, np.ndarray]:
