@@ -25,14 +25,7 @@ from finger_tap.errors import InputError
 from finger_tap.loop.playback import NS, Player
 from finger_tap.model import Excitation, load_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
-from finger_tap.ros.messages import (
-    ExcitationStream,
-    MessageError,
-    decode_coefficients,
-    joint_state_message,
-    schedule_message,
-    set_stamp,
-)
+from finger_tap.ros.messages import ExcitationStream, JointStream, MessageError, decode_coefficients, schedule_message
 from finger_tap.ros.qos import offered
 
 #: On sim time, publish_due also runs this often on the steady clock (s): a /clock step taken before the
@@ -68,7 +61,7 @@ class ExcitationGenerator(FingerTapNode):
         self.schedule_pub = self.create_publisher(Float64MultiArray, contract.EXCITATION_SCHEDULE.name,
                                                   offered(contract.EXCITATION_SCHEDULE))
         self._excitations = ExcitationStream()
-        self._desired = joint_state_message()
+        self._desired = JointStream()
         if path:
             self.player.play(load_coefficients(path, self.order))
             self.get_logger().info(f"coefficients from {path}")
@@ -114,12 +107,9 @@ class ExcitationGenerator(FingerTapNode):
                                    f"{playback.set_origin_ns * 1e-9:.6f} s")
         for data in self._excitations.encode(batch.excitation):
             self.excitation_pub.publish(data)
-        msg = self._desired
-        for k, theta, omega in zip(batch.desired.tolist(), batch.theta_d.tolist(), batch.omega_d.tolist(),
-                                   strict=True):
-            set_stamp(msg, int(batch.stamps[k]))
-            msg.position[0], msg.velocity[0] = theta, omega
-            self.desired_pub.publish(msg)
+        for data in self._desired.encode(batch.stamps[batch.desired], batch.theta_d, batch.omega_d,
+                                         np.zeros(batch.desired.size)):
+            self.desired_pub.publish(data)
 
     def _clock_source_listens(self) -> bool:
         """On sim time, whether a node publishing /clock (the simulator) subscribes to muscle_excitation.

@@ -36,12 +36,12 @@ from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
 from finger_tap.optim.task import Task, check_reachable
 from finger_tap.ros.messages import (
+    JointStream,
     MessageError,
+    MuscleStream,
     StampOrder,
     coefficients_message,
     cost_message,
-    decode_joint_state,
-    decode_muscle_states,
     decode_schedule,
 )
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
@@ -92,13 +92,14 @@ class Optimizer(FingerTapNode):
         self.playing: Task | None = None  #: the task of the set the generator plays
         self._order = {"joint_states": StampOrder(), "desired_joint_states": StampOrder()}
         polled = PolledCallbackGroup()
+        self._joints, self._muscles = JointStream(), MuscleStream()
         self.streams = [
             self.create_subscription(JointState, contract.JOINT_STATES.name, self._add_joint, MONITOR,
-                                     callback_group=polled),
+                                     callback_group=polled, raw=True),
             self.create_subscription(JointState, contract.DESIRED_JOINT_STATES.name, self._add_desired, MONITOR,
-                                     callback_group=polled),
+                                     callback_group=polled, raw=True),
             self.create_subscription(Float64MultiArray, contract.MUSCLE_STATES.name, self._add_muscle, MONITOR,
-                                     callback_group=polled),
+                                     callback_group=polled, raw=True),
         ]
         self.create_subscription(Float64MultiArray, contract.EXCITATION_SCHEDULE.name, self._on_schedule,
                                  offered(contract.EXCITATION_SCHEDULE))
@@ -191,26 +192,26 @@ class Optimizer(FingerTapNode):
             return
         self.playing = self.base_task.matching(playback.excitation)
 
-    def _joint_state(self, topic: str, msg: JointState) -> tuple[int, float] | None:
+    def _joint_state(self, topic: str, msg: bytes) -> tuple[int, float] | None:
         try:
-            stamp, position, _ = decode_joint_state(msg)
+            stamp, position, _ = self._joints.decode(msg)
             self._order[topic].check(stamp)
         except MessageError as exc:
             self.rejections.reject(topic, exc)
             return None
         return stamp, position
 
-    def _add_joint(self, msg: JointState, info: dict | None = None) -> None:
+    def _add_joint(self, msg: bytes, info: dict | None = None) -> None:
         if (sample := self._joint_state("joint_states", msg)) is not None:
             self.live.joint.append(*sample)
 
-    def _add_desired(self, msg: JointState, info: dict | None = None) -> None:
+    def _add_desired(self, msg: bytes, info: dict | None = None) -> None:
         if (sample := self._joint_state("desired_joint_states", msg)) is not None:
             self.live.desired.append(*sample)
 
-    def _add_muscle(self, msg: Float64MultiArray, info: dict | None = None) -> None:
+    def _add_muscle(self, msg: bytes, info: dict | None = None) -> None:
         try:
-            activation = decode_muscle_states(msg)[:, 1]
+            activation = self._muscles.decode(msg)[:, 1]
         except MessageError as exc:
             self.rejections.reject("muscle_states", exc)
             return

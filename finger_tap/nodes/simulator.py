@@ -32,14 +32,7 @@ from finger_tap.model import Excitation
 from finger_tap.model.simulation import integrate_held, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.ros.graph import PublisherNames, full_name
-from finger_tap.ros.messages import (
-    ExcitationStream,
-    MessageError,
-    decode_schedule,
-    joint_state_message,
-    muscle_states_message,
-    set_stamp,
-)
+from finger_tap.ros.messages import ExcitationStream, JointStream, MessageError, MuscleStream, decode_schedule
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 from finger_tap.ros.qos import POLLED, offered
 
@@ -92,7 +85,7 @@ class Simulator(FingerTapNode):
                                                 offered(contract.MUSCLE_STATES))
         self.clock_pub = self.create_publisher(ClockMsg, contract.CLOCK.name, offered(contract.CLOCK)) \
             if publish_clock else None
-        self._joint, self._muscle, self._clock_msg = joint_state_message(), muscle_states_message(), ClockMsg()
+        self._joints, self._muscles, self._clock_msg = JointStream(), MuscleStream(), ClockMsg()
         self._excitations = ExcitationStream()
         self._sources = PublisherNames(self, contract.MUSCLE_EXCITATION.name)
         self._schedule_sources = PublisherNames(self, contract.EXCITATION_SCHEDULE.name)
@@ -192,17 +185,16 @@ class Simulator(FingerTapNode):
             self.clock_pub.publish(self._clock_msg)
 
     def _publish_states(self, samples: list[Sample]) -> None:
-        """joint_states and muscle_states of each sample."""
-        states = np.array([s.state for s in samples])
-        velocity, force, torque = muscle_outputs(self.plant_, states)
-        joint, muscle = self._joint, self._muscle
-        for s, x, v, f, tau in zip(samples, states.tolist(), velocity.tolist(), force.tolist(), torque.tolist(),
-                                   strict=True):
-            set_stamp(joint, s.stamp_ns)
-            joint.position[0], joint.velocity[0], joint.effort[0] = x[0], x[1], tau
+        """joint_states and muscle_states of each sample, serialized a batch at a time."""
+        x = np.array([s.state for s in samples])
+        u = np.array([s.command for s in samples])
+        velocity, force, torque = muscle_outputs(self.plant_, x)
+        joints = self._joints.encode([s.stamp_ns for s in samples], x[:, 0], x[:, 1], torque)
+        # row m: excitation, activation, fiber_length, fiber_velocity, tendon_force
+        muscles = self._muscles.encode(np.column_stack([u[:, 0], x[:, 2], x[:, 4], velocity[:, 0], force[:, 0],
+                                                        u[:, 1], x[:, 3], x[:, 5], velocity[:, 1], force[:, 1]]))
+        for joint, muscle in zip(joints, muscles, strict=True):
             self.joint_pub.publish(joint)
-            u = s.command  # row m: excitation, activation, fiber_length, fiber_velocity, tendon_force
-            muscle.data = [u[0], x[2], x[4], v[0], f[0], u[1], x[3], x[5], v[1], f[1]]
             self.muscle_pub.publish(muscle)
 
     def close(self) -> None:

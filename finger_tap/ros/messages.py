@@ -12,12 +12,11 @@ hand-typed ``ros2 topic pub`` works; a layout that is present must match.
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -34,9 +33,8 @@ from finger_tap.errors import InputError
 from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import Command
 from finger_tap.model import CoefficientError, Excitation, State
+from finger_tap.ros.fixed_layout import FixedLayout
 
-#: The two values of a serialized ``muscle_excitation``, its last 16 bytes (CDR little endian).
-_TWO_DOUBLES = struct.Struct("<2d")
 #: Largest array this package decodes (a coefficient set of order 50 with every header); longer is rejected.
 MAX_VALUES = 2 + len(START_HEADER) + len(SCHEDULE_HEADER) + 2 * 101
 NS = 1_000_000_000
@@ -139,31 +137,20 @@ def decode_excitation(msg: Float64MultiArray) -> tuple[float, float]:
 class ExcitationStream:
     """``muscle_excitation`` samples as serialized (CDR) messages, many at a time, for 1 kHz streams.
 
-    Publishing serialized bytes skips rclpy's per-message conversion (measured 17 vs 9 us
-    per message), and taking them serialized skips the conversion back (13 vs 2 us). A
-    message is this node's own layout (``dim`` ``muscle`` (2)) followed by the two values,
-    so encoding a batch is one array operation and decoding one is a byte comparison and an
-    unpack per message; any other message (an empty layout from a hand-typed
-    ``ros2 topic pub``, a malformed one) is deserialized and checked by
-    :func:`decode_excitation`, which also gives the reason for a rejection.
+    The node's own layout (``dim`` ``muscle`` (2)) is encoded and decoded at fixed offsets
+    (:class:`~finger_tap.ros.fixed_layout.FixedLayout`); any other message (an empty layout
+    from a hand-typed ``ros2 topic pub``, a malformed one) is deserialized and checked by
+    :func:`decode_excitation`, which also gives the reason for a rejection. A message far
+    larger than a command is rejected without deserializing it.
     """
 
     def __init__(self) -> None:
-        template = serialize_message(excitation_message())
-        if template[:2] != b"\x00\x01":  # CDR little endian: the values are the last 16 bytes as '<f8'
-            raise RuntimeError(f"unexpected CDR encapsulation {template[:4]!r}")
-        self._prefix = template[:-16]
-        self._header = np.frombuffer(self._prefix, dtype=np.uint8)
-        self.size = len(template)  #: bytes per message
+        self.layout = FixedLayout(excitation_message(), [("data[0]", "<d"), ("data[1]", "<d")])
+        self.size = self.layout.size  #: bytes per message
 
     def encode(self, u: np.ndarray) -> list[bytes]:
         """Serialized messages of the (n, 2) excitations ``u`` (flexor, extensor)."""
-        u = np.asarray(u, dtype="<f8").reshape(-1, 2)
-        buffer = np.empty((u.shape[0], self.size), dtype=np.uint8)
-        buffer[:, : -16] = self._header
-        buffer[:, -16:] = u.view(np.uint8).reshape(-1, 16)
-        blob = buffer.tobytes()
-        return [blob[i : i + self.size] for i in range(0, len(blob), self.size)]
+        return self.layout.encode(np.asarray(u, dtype=float).reshape(-1, 2))
 
     def decode(self, raw: Sequence[tuple[bytes, dict]], source_of: Callable[[dict], str]
                ) -> tuple[list[Command], list[MessageError]]:
@@ -186,8 +173,9 @@ class ExcitationStream:
 
     def _values(self, data: bytes) -> tuple[float, float]:
         """(u_flexor, u_extensor) of one serialized message; the usual layout without deserializing it."""
-        if len(data) == self.size and data.startswith(self._prefix):
-            u_f, u_e = _TWO_DOUBLES.unpack_from(data, self.size - 16)
+        fast = self.layout.values(data)
+        if fast is not None:
+            u_f, u_e = fast
             if 0.0 <= u_f <= 1.0 and 0.0 <= u_e <= 1.0:  # NaN fails too
                 return u_f, u_e
             raise MessageError(f"excitation [{u_f!r}, {u_e!r}] outside [0, 1]")
@@ -354,6 +342,67 @@ def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
     if not 0 <= msg.header.stamp.nanosec < NS:
         raise MessageError(f"stamp nanosec {msg.header.stamp.nanosec} outside [0, 1e9)")
     return stamp_ns(msg), float(position[0]), float(velocity[0])
+
+
+class JointStream:
+    """``joint_states`` / ``desired_joint_states`` as serialized messages: batches encoded at fixed offsets,
+    each message decoded with every field checked (:func:`decode_joint_state`'s rules)."""
+
+    FIELDS = (("header.stamp.sec", "<i"), ("header.stamp.nanosec", "<I"), ("position[0]", "<d"),
+              ("velocity[0]", "<d"), ("effort[0]", "<d"))
+
+    def __init__(self) -> None:
+        self.layout = FixedLayout(joint_state_message(), self.FIELDS)
+
+    def encode(self, stamps_ns: Sequence[int], position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> list[bytes]:
+        """Serialized one-joint messages; stamps in integer ns."""
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), NS)
+        return self.layout.encode(np.column_stack([sec, nanosec, position, velocity, effort]).astype(object))
+
+    def decode(self, data: bytes) -> tuple[int, float, float]:
+        """(stamp ns, position rad, velocity rad/s) of a serialized JointState, or MessageError."""
+        fast = self.layout.values(data)
+        if fast is None:
+            try:
+                return decode_joint_state(deserialize_message(data, JointState))
+            except MessageError:
+                raise
+            except Exception as exc:
+                raise MessageError(f"undecodable JointState ({exc})") from None
+        sec, nanosec, position, velocity, _ = fast
+        if not (math.isfinite(position) and math.isfinite(velocity)):
+            raise MessageError(f"non-finite position {position!r} or velocity {velocity!r}")
+        if nanosec >= NS:
+            raise MessageError(f"stamp nanosec {nanosec} outside [0, 1e9)")
+        return sec * NS + nanosec, position, velocity
+
+
+class MuscleStream:
+    """``muscle_states`` as serialized messages: the node's layout at fixed offsets, others checked in full."""
+
+    def __init__(self) -> None:
+        self.layout = FixedLayout(muscle_states_message(),
+                                  [(f"data[{k}]", "<d") for k in range(len(MUSCLES) * len(MUSCLE_STATE_FIELDS))])
+
+    def encode(self, rows: np.ndarray) -> list[bytes]:
+        """Serialized messages of (n, 10) rows, muscle-major as :func:`muscle_states_message`."""
+        return self.layout.encode(np.asarray(rows, dtype=float))
+
+    def decode(self, data: bytes) -> np.ndarray:
+        """(2, 5) muscle x field of a serialized message, or MessageError."""
+        fast = self.layout.values(data)
+        if fast is None:
+            try:
+                return decode_muscle_states(deserialize_message(data, Float64MultiArray))
+            except MessageError:
+                raise
+            except Exception as exc:
+                raise MessageError(f"undecodable muscle_states ({exc})") from None
+        values = np.array(fast)
+        if not np.all(np.isfinite(values)):
+            raise MessageError("non-finite value in the data")
+        return values.reshape(len(MUSCLES), len(MUSCLE_STATE_FIELDS))
 
 
 class StampOrder:

@@ -24,7 +24,7 @@ from finger_tap.loop.live_cost import StreamHistory, matched_by_stamp
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Excitation, Plant, State
 from finger_tap.optim.task import Task
-from finger_tap.ros.messages import MessageError, Rejections, decode_cost, decode_joint_state, decode_schedule
+from finger_tap.ros.messages import JointStream, MessageError, Rejections, decode_cost, decode_schedule
 from finger_tap.ros.polling import drain
 from finger_tap.ros.qos import offered
 
@@ -44,10 +44,11 @@ class Observer(Node):
         self._desired = StreamHistory(capacity, 1)  #: theta_d rad
         self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry), the last 100
         self.cost: tuple[float, float, float] | None = None
+        self._joints = JointStream()
         self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES.name, self._on_joint,
-                                                  offered(contract.JOINT_STATES))
+                                                  offered(contract.JOINT_STATES), raw=True)
         self.desired_sub = self.create_subscription(JointState, contract.DESIRED_JOINT_STATES.name, self._on_desired,
-                                                    offered(contract.DESIRED_JOINT_STATES))
+                                                    offered(contract.DESIRED_JOINT_STATES), raw=True)
         self.create_subscription(Float64MultiArray, contract.EXCITATION_SCHEDULE.name, self._on_schedule,
                                  offered(contract.EXCITATION_SCHEDULE))
         self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
@@ -57,23 +58,23 @@ class Observer(Node):
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
 
-    def _on_joint(self, msg: JointState) -> None:
+    def _on_joint(self, msg: bytes) -> None:
         drain(self.joint_sub, msg, self._add_joint)
 
-    def _add_joint(self, msg: JointState) -> None:
+    def _add_joint(self, msg: bytes) -> None:
         self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, True, time.monotonic())
 
-    def _on_desired(self, msg: JointState) -> None:
+    def _on_desired(self, msg: bytes) -> None:
         drain(self.desired_sub, msg, self._add_desired)
 
-    def _add_desired(self, msg: JointState) -> None:
+    def _add_desired(self, msg: bytes) -> None:
         self._add(contract.DESIRED_JOINT_STATES.name, msg, self._desired_stamps, self._desired, False)
 
-    def _add(self, topic: str, msg: JointState, stamps: StreamHistory, values: StreamHistory, velocity: bool,
+    def _add(self, topic: str, msg: bytes, stamps: StreamHistory, values: StreamHistory, velocity: bool,
              *extra: float) -> None:
         """Keep the stamp and angle (and velocity, and ``extra``) of a checked JointState; count a bad one."""
         try:
-            stamp, theta, omega = decode_joint_state(msg)
+            stamp, theta, omega = self._joints.decode(msg)
         except MessageError as exc:
             self.rejections.reject(topic, exc)
             return
