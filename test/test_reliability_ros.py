@@ -32,9 +32,9 @@ PARAMS = str(ROOT / "config" / "finger.yaml")
 COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
 HOSTILE = str(ROOT / "test" / "fixtures" / "hostile.py")
 _SALT = iter(range(2000, 3000))
-#: Resident memory a flood may add to the simulator, bytes: the polled queue holds 500 messages
-#: (finger_tap.ros.qos.POLLED), 40 MB of 10000-value arrays, plus the middleware's own buffers.
-MEMORY_BOUND = 150e6
+#: Resident memory a flood may add to the simulator, bytes: the polled queue holds 2000 messages
+#: (finger_tap.ros.qos.POLLED), 160 MB of 10000-value arrays, plus the middleware's own buffers.
+MEMORY_BOUND = 300e6
 
 
 @pytest.fixture

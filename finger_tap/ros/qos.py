@@ -22,9 +22,10 @@ def offered(topic: Topic) -> QoSProfile:
 
 
 #: Streams a node takes on its own timer (:class:`~finger_tap.ros.polling.PolledCallbackGroup`), reliable:
-#: half a second of commands at 1 kHz, 250 ticks of the paced simulator, and what bounds the memory a flood
-#: can take: DEPTH messages of whatever size they come in (500 x 80 kB for a flood of 10000-value arrays).
-POLLED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.RELIABLE)
+#: two seconds of commands at 1 kHz (a simulator starved by a busy machine loses none; 500 lost some at
+#: load 12), and what bounds the memory a flood can take: 2000 messages of whatever size they come in
+#: (160 MB for a flood of 10000-value arrays).
+POLLED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 #: Monitoring streams taken on a timer (the optimizer's live cost): best effort, so a monitor that reads late
 #: never holds up the loop it watches (a reliable reader that falls behind makes the publisher wait for its
 #: acknowledgements and, in lockstep at 1 kHz, fail to publish); 1 s at 1 kHz between reads at 10 Hz.
