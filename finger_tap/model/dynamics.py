@@ -51,7 +51,7 @@ def derivatives(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
     return omega, alpha, da_f, da_e, v_f, v_e, max(stiff_f, stiff_e)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _muscle_partials(theta, a, l_ce, u, p, base):
     """One muscle's partials in the state Jacobian: (dtau/dtheta (N m/rad), dtau/dl_ce (N), d a_dot/da (1/s),
     d a_dot/du (1/s), dv/dtheta (m/s/rad), dv/da (m/s), dv/dl_ce (1/s)); tau is its joint torque."""

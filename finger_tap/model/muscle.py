@@ -5,7 +5,9 @@ All forces are normalized by F_max, lengths by the optimal fibre length L_opt
 function is scalar so it inlines into the integrator loop and can be tested alone.
 Beside each curve the ``*_slope`` / ``*_partials`` function gives its exact partial
 derivatives (for :mod:`finger_tap.model.sensitivity`); at a kink (clamp, branch switch)
-they are the one-sided derivative of the branch the value's code takes.
+they are the one-sided derivative of the branch the value's code takes. Those are compiled
+``inline="always"`` (numba inlines them into the caller's IR): numba did not inline them as
+calls, and their call overhead was a fifth of the recording pass.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ def clamp_activation(a: float, a_min: float) -> float:
     return min(max(a, a_min), 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def clamp_activation_slope(a: float, a_min: float) -> float:
     """d clamp_activation / d a: 1 on [a_min, 1] (the value passes through), 0 where it is clamped."""
     return 1.0 if a_min <= a <= 1.0 else 0.0
@@ -35,7 +37,7 @@ def active_force_length(l_norm: float, gamma: float) -> float:
     return math.exp(-((l_norm - 1.0) ** 2) / gamma)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def active_force_length_slope(l_norm: float, gamma: float, f_l: float) -> float:
     """d f_l / d l = -2 (l - 1) / gamma f_l, given f_l = active_force_length(l_norm, gamma)."""
     return -2.0 * (l_norm - 1.0) / gamma * f_l
@@ -117,7 +119,7 @@ def fiber_velocity(a: float, f_l: float, f_ce: float, af: float, flen: float):
     return v0 + slope * (f_ce - f0), slope
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def fiber_velocity_partials(a: float, f_l: float, f_ce: float, v: float, af: float, flen: float):
     """(dv/da, dv/df_l) of :func:`fiber_velocity`, given its value v there (dv/df_ce it returns itself).
 
@@ -161,7 +163,7 @@ def activation_rate(u: float, a: float, t_act: float, t_deact: float, a_min: flo
     return (u_c - a_c) / tau
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def activation_rate_partials(u: float, a: float, t_act: float, t_deact: float, a_min: float):
     """(d rate / d u, d rate / d a) of :func:`activation_rate`, 1/s; the tau branch is the one taken at (u, a)."""
     u_c = clamp_activation(u, a_min)
@@ -211,7 +213,7 @@ def contraction(a: float, l_ce: float, l_mt: float, p, base: int):
     return v_norm * speed, f_t, speed * dv_df * (df_t / l_s + df_pe / l_opt)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def contraction_partials(a: float, l_ce: float, l_mt: float, p, base: int):
     """Partials of :func:`contraction`'s fibre velocity v (m/s) and normalized tendon force f_t.
 

@@ -24,6 +24,11 @@ on the equilibrium residual), and the chain rule adds it.
 
 Coefficient derivatives are with respect to the linear form, flexor block then extensor
 block, ``[A0, alpha_1..alpha_K, beta_1..beta_K]`` each, u = basis @ c (:mod:`excitation`).
+
+The small per-stage helpers are ``inline="always"``: as calls (numba did not inline them)
+they took two thirds of the adjoint pass. The recording step itself is not: inlining
+:func:`~finger_tap.model.dynamics.derivative_partials` into its four stages saved another
+15 % of a gradient but quadrupled the compile time (43 s instead of 11 s).
 """
 
 from __future__ import annotations
@@ -138,7 +143,7 @@ def _record(p, u, h, x0, theta_d, amplitude, states):
     return j1 / t_end, j2 / t_end, partials[:row], substeps
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _interpolated_basis(basis, k, s, out):
     """d u / d c at fraction s of step k: the basis rows at its start, middle and end, weighted as the
     substep excitations interpolate them (exactly one row at s = 0, 1/2, 1)."""
@@ -147,7 +152,7 @@ def _interpolated_basis(basis, k, s, out):
         out[j] = w0 * basis[2 * k, j] + wm * basis[2 * k + 1, j] + w1 * basis[2 * k + 2, j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage_tangent(P, X, du, n_coef, out):
     """out = (d f / d x) X + (d f / d u) du for the D directions in the columns of X (6, D).
 
@@ -167,7 +172,7 @@ def _stage_tangent(P, X, du, n_coef, out):
         out[3, n_coef + j] += P[6] * du[j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage_state(S, dK, c, out):
     """out = S + c dK: the sensitivity of the next stage's state."""
     for a in range(6):
@@ -215,7 +220,7 @@ def _tangent(partials, substeps, basis, h, S, out):
     return S
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _store_residual_rows(S, out, k):
     """out[k] = rows (theta, a_f, a_e) of S: the states the residuals weigh."""
     for d in range(S.shape[1]):
@@ -224,7 +229,7 @@ def _store_residual_rows(S, out, k):
         out[k, 2, d] = S[3, d]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage_adjoint(P, kbar, xbar):
     """xbar = (d f / d x)' kbar for each cost column of kbar (6, F); returns nothing, writes xbar."""
     for f in range(kbar.shape[1]):
@@ -236,7 +241,7 @@ def _stage_adjoint(P, kbar, xbar):
         xbar[5, f] = P[2] * kbar[1, f] + P[12] * kbar[5, f]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _excitation_adjoint(P, kbar, ubar, k, s):
     """Add (d f / d u)' kbar at fraction s of step k to the excitation adjoint ubar (2n+1, 2, F),
     spread over the step's three samples as the substep interpolation weighs them."""
@@ -249,7 +254,7 @@ def _excitation_adjoint(P, kbar, ubar, k, s):
                 ubar[2 * k + j, 1, f] += w * P[6] * kbar[3, f]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage_cotangent(lam, weight, xbar, c, kbar):
     """kbar = weight lam + c xbar: a stage's adjoint, from its weight in the update and its use in the next stage."""
     for a in range(6):
@@ -257,7 +262,7 @@ def _stage_cotangent(lam, weight, xbar, c, kbar):
             kbar[a, f] = weight * lam[a, f] + c * xbar[a, f]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _substep_adjoint(partials, row, lam, hs, ubar, k, s0, sm, s1, kbar, xbar, before):
     """Back through one recorded RK4 (sub)step: lam (6, F), dJ/dx after it, becomes dJ/dx before it.
 
@@ -278,7 +283,7 @@ def _substep_adjoint(partials, row, lam, hs, ubar, k, s0, sm, s1, kbar, xbar, be
     lam[:] = before
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_cost_partials(lam, states, theta_d, amplitude, k, weight):
     """lam += d(J1, J2)/d x_k for node k of the trapezoid sums, ``weight`` its quadrature weight (1/1)."""
     lam[2, 0] += 2.0 * weight * states[k, 2]
