@@ -147,6 +147,25 @@ def test_forward_values_are_the_simulators(frequency, path):
                                atol=1e-12)
 
 
+@pytest.mark.parametrize("stiff", [False, True])
+def test_recording_pass_is_the_simulator_bit_for_bit(stiff):
+    """Same excitation samples, same arithmetic: states and costs identical to _integrate's; the 6 Hz optimum
+    from its default start, or 50 ms in 5 ms steps from a stiff start (substeps)."""
+    linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
+    grid = TimeGrid.make(0.05, 5e-3) if stiff else TimeGrid.make(0.5, P.simulation.time_step)
+    u = np.ascontiguousarray(fourier_basis(6.0, grid.stage_times, 7) @ linear.T)
+    theta_d = desired_angle(grid.stage_times[::2], 0.31, 6.0)
+    stiff_start = np.array([0.0, 0.0, 0.5, 0.5, 0.25, 0.1])  # slack extensor tendon, stretched flexor fibre
+    x0 = stiff_start if stiff else _initial_state(PACKED, *u[0], 0.0, 2 * math.pi * 6.0 * 0.31)
+    simulated, recorded = np.empty((grid.n_steps + 1, 6)), np.empty((grid.n_steps + 1, 6))
+    costs = _integrate(PACKED, u, grid.step, x0, theta_d, 0.31, simulated, 1)
+    j1, j2, partials, substeps = _record(PACKED, u, grid.step, x0, theta_d, 0.31, recorded)
+    assert np.all(np.isfinite(simulated))
+    assert (j1, j2) == costs
+    assert np.array_equal(simulated, recorded)
+    assert partials.shape == (4 * substeps.sum(), 13) and (substeps.max() > 1) == stiff
+
+
 # --- partials of the model's scalar functions -------------------------------------------------------------
 
 

@@ -105,8 +105,9 @@ def _record(p, u, h, x0, theta_d, amplitude, states):
     j2 = 0.0
     row = 0
     for k in range(n):
-        uf0, ue0, ufm, uem, uf1, ue1 = u[2 * k, 0], u[2 * k, 1], u[2 * k + 1, 0], u[2 * k + 1, 1], u[2 * k + 2, 0], \
-            u[2 * k + 2, 1]
+        uf0, ue0 = u[2 * k, 0], u[2 * k, 1]
+        ufm, uem = u[2 * k + 1, 0], u[2 * k + 1, 1]
+        uf1, ue1 = u[2 * k + 2, 0], u[2 * k + 2, 1]
         k1 = derivatives(x0_, x1, x2, x3, x4, x5, uf0, ue0, p)
         m = substep_count(k1[6], h)
         substeps[k] = m
@@ -285,7 +286,7 @@ def _substep_adjoint(partials, row, lam, hs, ubar, k, s0, sm, s1, kbar, xbar, be
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _add_cost_partials(lam, states, theta_d, amplitude, k, weight):
-    """lam += d(J1, J2)/d x_k for node k of the trapezoid sums, ``weight`` its quadrature weight (1/1)."""
+    """lam += d(J1, J2)/d x_k for node k of the trapezoid sums; ``weight`` is its quadrature weight over t_end."""
     lam[2, 0] += 2.0 * weight * states[k, 2]
     lam[3, 0] += 2.0 * weight * states[k, 3]
     lam[0, 1] += 2.0 * weight * (states[k, 0] - theta_d[k]) / (amplitude * amplitude)
@@ -393,7 +394,7 @@ class TaskDerivatives:
         return x0, np.kron(start_sensitivity(self.packed, x0, u0[0], u0[1]), self.basis[0])
 
     def _run(self, linear: np.ndarray, x0: np.ndarray | None):
-        """(u, x0, d x0/dc, states, J1, J2, partials, substeps) of one forward pass."""
+        """(d x0/dc, states, J1, J2, stage Jacobians, substeps) of one recording pass from x0 or the default start."""
         u = self._excitations(linear)
         if x0 is None:
             x0, dx0 = self.start(linear)
@@ -401,11 +402,11 @@ class TaskDerivatives:
             x0, dx0 = np.asarray(x0, dtype=float).reshape(6), np.zeros((6, 2 * self.basis.shape[1]))
         states = np.empty((self.n_steps + 1, 6))
         j1, j2, partials, substeps = _record(self.packed, u, self.step, x0, self.theta_d, self.amplitude, states)
-        return x0, dx0, states, j1, j2, partials, substeps
+        return dx0, states, j1, j2, partials, substeps
 
     def cost_gradient(self, linear: np.ndarray, x0: np.ndarray | None = None) -> CostGradient:
         """J1, J2, J and their gradients in the coefficients (2, 2K+1) and the start state, by the adjoint pass."""
-        _, dx0, states, j1, j2, partials, substeps = self._run(linear, x0)
+        dx0, states, j1, j2, partials, substeps = self._run(linear, x0)
         lam, ubar = _adjoint(partials, substeps, self.step, states, self.theta_d, self.amplitude)
         n_coef = self.basis.shape[1]
         # dJ/dc = basis' dJ/du per muscle, plus the start's dependence on u(0)
@@ -425,7 +426,7 @@ class TaskDerivatives:
         r = [sqrt(mu w) a_f, sqrt(mu w) a_e, sqrt((1 - mu) w) (theta - theta_d) / A] on the step
         grid, w the trapezoid weights over t_end (as ``Objective.residuals``); by the tangent pass.
         """
-        _, dx0, states, _, _, partials, substeps = self._run(linear, x0)
+        dx0, states, _, _, partials, substeps = self._run(linear, x0)
         sens = np.empty((self.n_steps + 1, 3, dx0.shape[1]))
         _tangent(partials, substeps, self.basis, self.step, dx0.copy(), sens)
         effort, tracking = self.residual_weights
@@ -435,7 +436,7 @@ class TaskDerivatives:
 
     def end_state_jacobian(self, linear: np.ndarray, x0: np.ndarray) -> EndStateJacobian:
         """x(t_end) from the explicit start x0 (6,) and its Jacobians in x0 and the coefficients (tangent pass)."""
-        _, dx0, states, _, _, partials, substeps = self._run(linear, x0)
+        dx0, states, _, _, partials, substeps = self._run(linear, x0)
         n = dx0.shape[1]
         S = np.zeros((6, n + 6))
         S[:, n:] = np.eye(6)
