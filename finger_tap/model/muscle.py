@@ -5,9 +5,9 @@ All forces are normalized by F_max, lengths by the optimal fibre length L_opt
 function is scalar so it inlines into the integrator loop and can be tested alone.
 Beside each curve the ``*_slope`` / ``*_partials`` function gives its exact partial
 derivatives (for :mod:`finger_tap.model.sensitivity`); at a kink (clamp, branch switch)
-they are the one-sided derivative of the branch the value's code takes. Those are compiled
-``inline="always"`` (numba inlines them into the caller's IR): numba did not inline them as
-calls, and their call overhead was a fifth of the recording pass.
+they are the one-sided derivative of the branch the value's code takes. The partials evaluated
+at every RK4 stage are compiled ``inline="always"`` (into the caller's numba IR): as calls,
+which numba did not inline, their overhead was a fifth of the recording pass.
 """
 
 from __future__ import annotations
