@@ -13,7 +13,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from finger_tap.commands.bringup import node_processes
-from finger_tap.model.parameters import default_parameters_path
+from finger_tap.model.parameter_file import default_parameters_path
 
 ARGUMENTS = {
     "frequency": ("6.0", "tapping frequency, Hz"),
