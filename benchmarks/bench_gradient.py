@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from finger_tap.model import BatchSimulator, defaults, load_coefficients
-from finger_tap.model.sensitivity import TaskDerivatives, _adjoint, _record, _tangent
+from finger_tap.model import default_plant, load_coefficients
+from finger_tap.model.sensitivity import _adjoint, _record, _tangent
+from finger_tap.optim import BatchSimulator, default_task
+from finger_tap.optim.derivatives import TaskDerivatives
 from finger_tap.optim.objective import FD_STEP, Objective
 
 DATA = Path(__file__).resolve().parents[1] / "test" / "data"
@@ -49,12 +51,10 @@ def _passes(td: TaskDerivatives, linear: np.ndarray, repeats: int) -> dict[str, 
 
 def _report(frequency: int) -> None:
     """Time and print one frequency's figures at its optimum."""
-    params = defaults().replace(**{"task.frequency": float(frequency)})
-    task = params.task
-    sim = BatchSimulator(params)
-    objective = Objective(params)
-    td = TaskDerivatives(params.packed(), sim.grid.step, sim.basis, sim.theta_d, task.amplitude, task.effort_weight,
-                         0.0, sim.omega0)
+    plant, task = default_plant(), default_task().replace(frequency=float(frequency))
+    sim = BatchSimulator(plant, task)
+    objective = Objective(plant, task)
+    td = TaskDerivatives.of(plant, task)
     linear = load_coefficients(DATA / f"coefficients_{frequency}hz.yaml").linear
     x = linear.ravel()
     one = linear[None]

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.model import BatchSimulator, TimeGrid, defaults, load_coefficients
+from finger_tap.model import TimeGrid, default_plant, load_coefficients
 from finger_tap.model import layout as L
 from finger_tap.model.dynamics import _quadratic, derivative_partials, derivatives, quadratic_weights
 from finger_tap.model.excitation import fourier_basis
@@ -34,13 +34,16 @@ from finger_tap.model.muscle import (
     static_fiber_length,
     static_fiber_length_slope,
 )
-from finger_tap.model.sensitivity import TaskDerivatives, _record, start_sensitivity
-from finger_tap.model.simulation import _initial_state, _integrate, desired_angle
+from finger_tap.model.sensitivity import _record, start_sensitivity
+from finger_tap.model.simulation import _integrate
+from finger_tap.model.state import _static_start
+from finger_tap.optim import BatchSimulator, default_task
+from finger_tap.optim.derivatives import TaskDerivatives
 from finger_tap.optim.objective import Objective
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-P = defaults()
-PACKED = P.packed()
+P = default_plant()
+PACKED = P.packed
 A_MIN = P.muscle.minimum_activation
 AF, FLEN = P.muscle.force_velocity_shape, P.muscle.max_lengthening_force
 #: Typical sizes of the state entries (rad, rad/s, -, -, m, m): steps and error scales per entry.
@@ -61,15 +64,17 @@ def _central(fn, x: np.ndarray, steps: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
-class Task:
+def _desired_angle(t: np.ndarray, amplitude: float, frequency: float) -> np.ndarray:
+    return default_task().replace(frequency=frequency, amplitude=amplitude).desired_angle(t)
+
+
+class Setup:
     """The simulator of one task frequency and the derivatives on its grid."""
 
     def __init__(self, frequency: float):
-        self.params = P.replace(**{"task.frequency": frequency})
-        self.sim = BatchSimulator(self.params)
-        task = self.params.task
-        self.derivatives = TaskDerivatives(PACKED, self.sim.grid.step, self.sim.basis, self.sim.theta_d,
-                                           task.amplitude, task.effort_weight, 0.0, self.sim.omega0)
+        self.task = default_task().replace(frequency=frequency)
+        self.sim = BatchSimulator(P, self.task)
+        self.derivatives = TaskDerivatives.of(P, self.task)
 
     def fd_cost_gradients(self, linear: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Central differences of the simulator's J1, J2 in the 30 coefficients, one batch of 60."""
@@ -82,20 +87,19 @@ class Task:
     def cost_from(self, linear: np.ndarray, x0: np.ndarray) -> float:
         """The simulator's J from an explicit start x0."""
         u = np.ascontiguousarray(self.sim.basis @ linear.reshape(2, -1).T)
-        j1, j2 = _integrate(PACKED, u, self.sim.grid.step, x0, self.sim.theta_d, self.params.task.amplitude,
+        j1, j2 = _integrate(PACKED, u, self.sim.grid.step, x0, self.sim.theta_d, self.task.amplitude,
                             np.empty((0, 6)), 1)
-        mu = self.params.task.effort_weight
-        return mu * j1 + (1 - mu) * j2
+        return self.task.cost(j1, j2)
 
 
 @pytest.fixture(scope="module")
 def task2():
-    return Task(2.0)
+    return Setup(2.0)
 
 
 @pytest.fixture(scope="module")
 def task6():
-    return Task(6.0)
+    return Setup(6.0)
 
 
 def _random_feasible(rng: np.random.Generator, order: int = 7) -> np.ndarray:
@@ -130,7 +134,7 @@ def _rising(td: TaskDerivatives, linear: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("frequency, path", [(2.0, "example_coefficients.yaml"), (6.0, "coefficients_6hz.yaml")])
 def test_forward_values_are_the_simulators(frequency, path):
-    t = Task(frequency)
+    t = Setup(frequency)
     linear = load_coefficients(CONFIG / path).linear
     g = t.derivatives.cost_gradient(linear)
     j1, j2, j = t.sim.costs(linear[None])
@@ -138,8 +142,8 @@ def test_forward_values_are_the_simulators(frequency, path):
     assert g.tracking == pytest.approx(j2[0], rel=1e-12)
     assert g.cost == pytest.approx(j[0], rel=1e-12)
     r, _ = t.derivatives.residual_jacobian(linear)
-    np.testing.assert_allclose(r, Objective(t.params).residuals(linear.ravel()[None])[0], rtol=1e-12, atol=1e-15)
-    x0 = _initial_state(PACKED, *(t.sim.basis[0] @ linear.T), 0.0, t.sim.omega0)
+    np.testing.assert_allclose(r, Objective(P, t.task).residuals(linear.ravel()[None])[0], rtol=1e-12, atol=1e-15)
+    x0 = t.task.start_state(P, load_coefficients(CONFIG / path)).array
     end = t.derivatives.end_state_jacobian(linear, x0).state
     # states on their own scale: theta(T) ~ 4e-4 rad is near a zero crossing (u rounds differently here,
     # matmul, than in BatchSimulator.states, einsum: 8e-15 rad measured)
@@ -154,9 +158,9 @@ def test_recording_pass_is_the_simulator_bit_for_bit(stiff):
     linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
     grid = TimeGrid.make(0.05, 5e-3) if stiff else TimeGrid.make(0.5, P.simulation.time_step)
     u = np.ascontiguousarray(fourier_basis(6.0, grid.stage_times, 7) @ linear.T)
-    theta_d = desired_angle(grid.stage_times[::2], 0.31, 6.0)
+    theta_d = _desired_angle(grid.stage_times[::2], 0.31, 6.0)
     stiff_start = np.array([0.0, 0.0, 0.5, 0.5, 0.25, 0.1])  # slack extensor tendon, stretched flexor fibre
-    x0 = stiff_start if stiff else _initial_state(PACKED, *u[0], 0.0, 2 * math.pi * 6.0 * 0.31)
+    x0 = stiff_start if stiff else _static_start(PACKED, 0.0, 2 * math.pi * 6.0 * 0.31, *u[0])
     simulated, recorded = np.empty((grid.n_steps + 1, 6)), np.empty((grid.n_steps + 1, 6))
     costs = _integrate(PACKED, u, grid.step, x0, theta_d, 0.31, simulated, 1)
     j1, j2, partials, substeps = _record(PACKED, u, grid.step, x0, theta_d, 0.31, recorded)
@@ -286,14 +290,14 @@ def test_quadratic_weights_reproduce_the_interpolation():
 @pytest.mark.parametrize(("u_f", "u_e"), [(0.2, 0.6), (0.005, 0.4), (0.9, A_MIN)])
 def test_start_sensitivity_matches_differences_of_the_default_start(u_f, u_e):
     theta, omega = 0.1, 2.0
-    x0 = _initial_state(PACKED, u_f, u_e, theta, omega)
+    x0 = _static_start(PACKED, theta, omega, u_f, u_e)
     exact = start_sensitivity(PACKED, x0, u_f, u_e)
     h = 1e-7
     columns = []
     for j, u in enumerate((u_f, u_e)):
         # at u = a_min the clamp passes the value through upwards: one-sided there
         lo, hi = (u, u + h) if u == A_MIN else (u - h, u + h)
-        at = lambda v: _initial_state(PACKED, *((v, u_e) if j == 0 else (u_f, v)), theta, omega)  # noqa: E731, B023
+        at = lambda v: _static_start(PACKED, theta, omega, *((v, u_e) if j == 0 else (u_f, v)))  # noqa: E731, B023
         columns.append((at(hi) - at(lo)) / (hi - lo))
     np.testing.assert_allclose(exact, np.column_stack(columns), rtol=1e-5, atol=1e-12)
 
@@ -305,7 +309,7 @@ def test_start_sensitivity_matches_differences_of_the_default_start(u_f, u_e):
 def test_cost_gradients_at_random_feasible_sets(frequency):
     """Each set's best of three steps: a step that straddles a branch switch (6 of the 36 set-step pairs here,
     errors up to 1.5e-3) is no derivative, the other steps then agree (rounding: ~1e-9 at 1e-6, 1e-7 at 1e-8)."""
-    t = Task(frequency)
+    t = Setup(frequency)
     rng = np.random.default_rng(int(frequency))
     for _ in range(6):
         linear = _random_feasible(rng)
@@ -323,7 +327,7 @@ def test_cost_gradient_at_the_6hz_optimum(task6):
     fd1, fd2 = task6.fd_cost_gradients(linear, 1e-7)
     assert _relative(g.d_effort.ravel(), fd1) < 1e-6  # measured 7.8e-9
     assert _relative(g.d_tracking.ravel(), fd2) < 1e-6  # measured 1.7e-7
-    mu = task6.params.task.effort_weight
+    mu = task6.task.effort_weight
     np.testing.assert_allclose(g.gradient, mu * g.d_effort + (1 - mu) * g.d_tracking, rtol=1e-14)
 
 
@@ -385,13 +389,13 @@ def test_central_difference_error_falls_as_h_squared_until_rounding():
     error of the central difference along a direction falls 100-fold per decade of h, then rounding."""
     grid = TimeGrid.make(0.03, P.simulation.time_step)
     basis = fourier_basis(6.0, grid.stage_times, 7)
-    theta_d = desired_angle(grid.stage_times[::2], 0.31, 6.0)
+    theta_d = _desired_angle(grid.stage_times[::2], 0.31, 6.0)
     td = TaskDerivatives(PACKED, grid.step, basis, theta_d, 0.31, 0.1, 0.0, 0.0)
     rng = np.random.default_rng(3)
     linear = np.zeros((2, 15))
     linear[:, 0] = [1.2, 1.0]
     linear[:, 1:] = rng.normal(0.0, 0.02, (2, 14))
-    x0 = _initial_state(PACKED, 0.05, 0.05, 0.0, 0.0)
+    x0 = _static_start(PACKED, 0.0, 0.0, 0.05, 0.05)
     direction = rng.normal(size=30)
     direction /= np.linalg.norm(direction)
 
@@ -418,7 +422,7 @@ def test_residual_jacobian_matches_differences_of_the_residuals(task6):
     linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
     linear = linear + np.concatenate([[0.0], rng.normal(0, 0.002, 14)])[None]  # near, not at, the optimum
     r, R = task6.derivatives.residual_jacobian(linear)
-    objective = Objective(task6.params)
+    objective = Objective(P, task6.task)
     x = linear.ravel()
     E = 1e-7 * np.eye(30)
     rows = objective.residuals(np.vstack([x + E, x - E]))
@@ -430,10 +434,7 @@ def test_residual_jacobian_matches_differences_of_the_residuals(task6):
 
 
 def _one_period(frequency: float) -> TaskDerivatives:
-    grid = TimeGrid.make(1.0 / frequency, P.simulation.time_step)
-    basis = fourier_basis(frequency, grid.stage_times, 7)
-    return TaskDerivatives(PACKED, grid.step, basis, desired_angle(grid.stage_times[::2], 0.31, frequency), 0.31,
-                           0.1, 0.0, 0.0)
+    return TaskDerivatives.of(P, default_task().replace(frequency=frequency, cycles=1))
 
 
 def _end_state(td: TaskDerivatives, linear: np.ndarray, x0: np.ndarray) -> np.ndarray:
@@ -473,7 +474,7 @@ def test_substeps_are_differentiated_with_their_count_fixed():
     """A stiff start (slack extensor tendon, stretched fibre) with 5 ms steps: 8 substeps at first."""
     grid = TimeGrid.make(0.05, 5e-3)
     basis = fourier_basis(4.0, grid.stage_times, 7)
-    theta_d = desired_angle(grid.stage_times[::2], 0.31, 4.0)
+    theta_d = _desired_angle(grid.stage_times[::2], 0.31, 4.0)
     td = TaskDerivatives(PACKED, grid.step, basis, theta_d, 0.31, 0.1, 0.0, 0.0)
     linear = np.zeros((2, 15))
     linear[:, 0] = [0.6, 1.4]
