@@ -5,7 +5,7 @@ import threading
 import numpy as np
 import pytest
 
-from finger_tap.model import Excitation, default_plant
+from finger_tap.model import Excitation, Reference, default_plant, simulate
 from finger_tap.optim import Cancelled, default_task, optimize
 from finger_tap.optim.global_search import shaped
 from finger_tap.optim.guess import feedforward_guess
@@ -39,22 +39,40 @@ def test_residuals_sum_of_squares_is_the_simulators_cost(problem):
     assert float(J[0]) == pytest.approx(mu * J1[0] + (1 - mu) * J2[0], rel=1e-14)
 
 
-def test_gauss_newton_gradient_matches_central_differences(problem):
+def _central_gradient(objective: Objective, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central differences of the simulator's J along the coefficient axes, one batch of 60."""
+    E = h * np.eye(x.size)
+    J = objective.costs(np.vstack([x + E, x - E]))
+    return (J[: x.size] - J[x.size :]) / (2.0 * h)
+
+
+def test_exact_gradient_and_gauss_newton_gradient_match_central_differences(problem):
     objective, x = problem
+    J, g = objective.cost_and_gradient(x)
+    assert J == pytest.approx(objective.cost(x), rel=1e-12)
+    fd = _central_gradient(objective, x)
+    assert np.linalg.norm(g - fd) < 1e-6 * np.linalg.norm(fd)
     r, R = objective.residuals_and_jacobian(x)
-    _, g = objective.cost_and_gradient(x, central=True)
-    assert np.linalg.norm(2.0 * R.T @ r - g) < 1e-5 * np.linalg.norm(g)
+    assert np.linalg.norm(2.0 * R.T @ r - fd) < 1e-6 * np.linalg.norm(fd)
 
 
-def test_scaled_forward_gradient_matches_central_differences(problem):
-    """The local stage's gradient: forward differences along the scaled directions, vs central ones in x."""
-    objective, x = problem
-    scaling = gauss_newton_scaling(objective, x)
-    J, g_z = objective.cost_and_directional_gradient(x, scaling.matrix)
-    _, g_x = objective.cost_and_gradient(x, central=True)
-    assert J == pytest.approx(objective.cost(x), rel=1e-15)
-    # 0.2 % measured: truncation along the flattest Gauss-Newton directions, where the true curvature is larger
-    assert np.linalg.norm(g_z - scaling.matrix.T @ g_x) < 5e-3 * np.linalg.norm(g_z)
+def test_gradient_from_a_given_state_over_a_horizon_matches_central_differences():
+    """A re-plan's objective: from a state on the motion, over one period starting at t0 = 0.3 s."""
+    plant, task = default_plant(), default_task().replace(frequency=6.0)
+    linear = feedforward_guess(plant, task).linear
+    x = shaped(linear, np.array([0.1, 0.8, 0.0, 0.1, 0.8, 0.0]))[0].ravel()
+    start = task.simulate(plant, Excitation.from_linear(6.0, x.reshape(2, -1)), t_end=0.3).state(-1)
+    objective = Objective(plant, task, start=start, start_time=0.3, t_end=task.period)
+    J, g = objective.cost_and_gradient(x)
+    fd = _central_gradient(objective, x)
+    assert np.linalg.norm(g - fd) < 1e-6 * np.linalg.norm(fd)
+    # the horizon's J is the plain simulator's: the excitation advanced by t0 (a delay of -t0 f periods
+    # rotates harmonic n by -2 pi n f t0), scored against theta_d(t0 + t)
+    advanced = shaped(x.reshape(2, -1), np.array([0.0, 1.0, -0.3 * 6.0, 0.0, 1.0, -0.3 * 6.0]))[0]
+    reference = Reference(lambda t: task.desired_angle(0.3 + t), task.amplitude)
+    run = simulate(plant, Excitation.from_linear(6.0, advanced), start, task.period, reference=reference)
+    assert J == pytest.approx(task.cost(run.effort, run.tracking), rel=1e-12)
+    assert objective.cost(x) == pytest.approx(J, rel=1e-12)
 
 
 def test_scaling_is_an_exact_change_of_variables(problem):

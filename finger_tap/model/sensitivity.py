@@ -87,7 +87,7 @@ def _grown(partials, rows):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _record(p, u, h, x0, theta_d, amplitude, states):
     """Forward pass over the grid, as :func:`~finger_tap.model.simulation._integrate` computes it.
 
@@ -182,7 +182,7 @@ def _stage_state(S, dK, c, out):
             out[a, d] = S[a, d] + c * dK[a, d]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _tangent(partials, substeps, basis, h, S, out):
     """Forward sensitivity pass: S (6, D), d x / d(directions) at the start, becomes that at the end.
 
@@ -293,7 +293,7 @@ def _add_cost_partials(lam, states, theta_d, amplitude, k, weight):
     lam[0, 1] += 2.0 * weight * (states[k, 0] - theta_d[k]) / (amplitude * amplitude)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _adjoint(partials, substeps, h, states, theta_d, amplitude):
     """Reverse pass: (dJ/dx0 (6, 2), dJ/du at every stage sample (2n+1, 2 muscles, 2)); columns J1, J2."""
     n = substeps.size

@@ -156,9 +156,8 @@ def _integrate(p, u, h, x0, theta_ref, scale, out, stride):
 
 
 @njit(cache=True, error_model="numpy")
-def _set_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
-    """(J1, J2) of one linear-form set (2, 2K+1) from the static start at (theta0, omega0) for u(0); its
-    excitations on the stage grid (basis (2n+1, 2K+1)) are formed in a buffer of its own."""
+def _excitation_samples(basis, coefficients):
+    """u (2n+1, 2) = basis (2n+1, 2K+1) @ coefficients' (2, 2K+1), in a buffer of its own."""
     n_stage, n_coef = basis.shape
     u = np.zeros((n_stage, 2))
     for j in range(n_stage):
@@ -167,8 +166,22 @@ def _set_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
             for k in range(n_coef):
                 acc += basis[j, k] * coefficients[m, k]
             u[j, m] = acc
+    return u
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _set_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
+    """(J1, J2) of one linear-form set (2, 2K+1) from the static start at (theta0, omega0) for u(0), its
+    excitations on the stage grid of ``basis`` (2n+1, 2K+1)."""
+    u = _excitation_samples(basis, coefficients)
     x0 = _static_start(p, theta0, omega0, u[0, 0], u[0, 1])
     return _integrate(p, u, h, x0, theta_ref, scale, np.empty((0, 6)), 1)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _set_costs_from(p, basis, coefficients, h, theta_ref, scale, x0):
+    """(J1, J2) of one linear-form set (2, 2K+1) from the given start state x0 (6,)."""
+    return _integrate(p, _excitation_samples(basis, coefficients), h, x0, theta_ref, scale, np.empty((0, 6)), 1)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -177,6 +190,15 @@ def _batch_costs(p, basis, coefficients, h, theta_ref, scale, theta0, omega0):
     result = np.empty((coefficients.shape[0], 2))
     for i in prange(coefficients.shape[0]):
         result[i, 0], result[i, 1] = _set_costs(p, basis, coefficients[i], h, theta_ref, scale, theta0, omega0)
+    return result
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _batch_costs_from(p, basis, coefficients, h, theta_ref, scale, x0):
+    """(B, 2) array of (J1, J2) for (B, 2, 2K+1) linear-form coefficients, all from x0 (6,), in parallel."""
+    result = np.empty((coefficients.shape[0], 2))
+    for i in prange(coefficients.shape[0]):
+        result[i, 0], result[i, 1] = _set_costs_from(p, basis, coefficients[i], h, theta_ref, scale, x0)
     return result
 
 

@@ -1,16 +1,17 @@
 """Local stage: SLSQP (scipy) on the Gauss-Newton-scaled coordinates, in rounds.
 
-Each round rescales at the current point (:mod:`finger_tap.optim.scaling`) and runs
-SLSQP in the scaled coordinates z, with forward-difference gradients along them (one
-batch of 31 simulations, step :data:`DIRECTION_STEP`) and the bound on u as linear
-inequalities on the period grid. A fresh scaling each round restarts the quasi-Newton
-matrix from a good approximation instead of letting BFGS learn ten decades of
-curvature. With a step of 1e-6 the gradients were 24-44 % wrong near the optimum and
-the stage stalled 6 % above it at 2 Hz (no progress at all in 24 further rounds);
-see docs/OPTIMIZATION.md.
+Each round rescales at the current point (:mod:`finger_tap.optim.scaling`, from the exact
+residual Jacobian) and runs SLSQP in the scaled coordinates z, with the exact gradient
+(one adjoint run gives J and dJ/dz together) and the bound on u as linear inequalities on
+the period grid. A fresh scaling each round restarts the quasi-Newton matrix from a good
+approximation instead of letting BFGS learn ten decades of curvature. (Finite differences
+along z needed a step of 1e-8 to be within 3 % near the optimum, 31 simulations each;
+see docs/OPTIMIZATION.md.)
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from scipy.optimize import minimize
@@ -19,11 +20,11 @@ from finger_tap.optim.feasibility import project
 from finger_tap.optim.objective import Objective
 from finger_tap.optim.scaling import Scaling, gauss_newton_scaling
 
-#: Forward-difference step along the scaled directions. 1e-6 was 24-44 % wrong at the 2 Hz optimum
-#: (central differences at 1e-6 10 %, against central ones at 1e-7); at 1e-7 to 1e-9 forward and
-#: central differences agree to 3 % (J's own rounding and the a_min clamp's kinks; J ~ 5e-4 is
-#: computed to about 1e-18), and the local stage reached the same optimum in fewer simulations.
-DIRECTION_STEP = 1e-8
+#: SLSQP sees a bound at a grid sample only where u is within this of it at the round's start (its
+#: subproblem's cost grows with the rows: 600 of them took half the local stage's time at 6 Hz);
+#: a sample that a round's steps carry further joins by the exchange, and the projection keeps the
+#: iterate feasible. Measured: docs/OPTIMIZATION.md, "Exact gradients in the solver".
+SCREEN = 0.25
 #: Excursion of u outside [0, 1] on the fine grid that adds a sample to the constraints.
 VIOLATION = 1e-9
 
@@ -47,13 +48,17 @@ class LocalSearch:
     further rounds of the last phase with no tolerance (stopping only when a round finds
     nothing better, after which every further round would repeat it): more budget
     continues the same path, so it can only end lower (:meth:`SolveSettings.scaled`).
+    A warm start from an optimum (``relaxed``) runs the last phase only.
     """
 
     def __init__(self, objective: Objective, x0: np.ndarray, constraints: np.ndarray, check: np.ndarray, *,
-                 iterations: int, rounds: int, tolerance: float, polish: int = 0):
+                 iterations: int, rounds: int, tolerance: float, polish: int = 0, relaxed: bool = False,
+                 index: int = 0):
         self.objective = objective
+        self.index = index  #: the start's place in its solve (ties between starts go to the lower)
         self.x = np.asarray(x0, dtype=float).copy()
         self.J = objective.cost(self.x)
+        self.start_J = self.J  #: J of the start
         self.grid = constraints
         self.check = check
         self._exchanged = np.zeros(check.shape[0], dtype=bool)
@@ -61,7 +66,7 @@ class LocalSearch:
         self.rounds = rounds
         self.tolerance = tolerance
         self.polish = polish
-        self.lower = objective.lower  #: current lower bound on u: a_min, then 0
+        self.lower = 0.0 if relaxed else objective.lower  #: current lower bound on u: a_min, then 0
         self.done = False
         self.polishing = False  #: the schedule is over, polish rounds run
         self.rounds_run = 0
@@ -77,10 +82,11 @@ class LocalSearch:
         u = self.check @ (self.x if x is None else x)
         return (u < lower - VIOLATION) | (u > 1.0 + VIOLATION)
 
-    def round(self) -> str:
-        """Run one SLSQP round; returns a one-line summary."""
+    def round(self, deadline: float | None = None) -> str:
+        """Run one SLSQP round, its iterations stopped at ``deadline`` (a ``time.perf_counter()`` value) if
+        given; returns a one-line summary."""
         constraints = np.vstack([self.grid, self.check[self._exchanged]])
-        raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations)
+        raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations, deadline)
         self.rounds_run += 1
         self.sqp_iterations += nit
         self._exchanged |= self._violations(self.lower, raw)
@@ -118,31 +124,44 @@ class LocalSearch:
 
 
 def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, lower: float,
-                 iterations: int) -> tuple[np.ndarray, int, Scaling]:
-    """One SLSQP run in the Gauss-Newton scaling at x with lower <= u <= 1 on the rows of ``constraints``.
+                 iterations: int, deadline: float | None = None) -> tuple[np.ndarray, int, Scaling]:
+    """One SLSQP run in the Gauss-Newton scaling at x with lower <= u <= 1 on the rows of ``constraints``,
+    stopped after the first iteration that ends past ``deadline`` (``time.perf_counter()``), if given.
 
     Returns (x after, iterations, the scaling).
     """
     scaling = gauss_newton_scaling(objective, x)
     GS = constraints @ scaling.matrix
     u0 = constraints @ x
+    low, high = u0 < lower + SCREEN, u0 > 1.0 - SCREEN  # the rows that can become active within the round
+    GL, GH, uL, uH = GS[low], GS[high], u0[low], u0[high]
     bounds = [
-        {"type": "ineq", "fun": lambda z: u0 - lower + GS @ z, "jac": lambda z: GS},
-        {"type": "ineq", "fun": lambda z: 1.0 - u0 - GS @ z, "jac": lambda z: -GS},
+        {"type": "ineq", "fun": lambda z: uL - lower + GL @ z, "jac": lambda z: GL},
+        {"type": "ineq", "fun": lambda z: 1.0 - uH - GH @ z, "jac": lambda z: -GH},
     ]
-    last: dict[bytes, float] = {}  # SLSQP asks for J, then for the gradient at the same point
+    # SLSQP asks for J, then (nearly always) for the gradient at the same point: one adjoint run gives both
+    last: dict[bytes, tuple[float, np.ndarray]] = {}
+
+    def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
+        key = z.tobytes()
+        if key not in last:
+            last.clear()
+            J, g = objective.cost_and_gradient(scaling.to_x(z))
+            last[key] = J, scaling.matrix.T @ g
+        return last[key]
 
     def cost(z: np.ndarray) -> float:
-        last.clear()
-        last[z.tobytes()] = J = objective.cost(scaling.to_x(z))
-        return J
+        return evaluate(z)[0]
 
     def gradient(z: np.ndarray) -> np.ndarray:
-        return objective.cost_and_directional_gradient(scaling.to_x(z), scaling.matrix, step=DIRECTION_STEP,
-                                                       cost=last.get(z.tobytes()))[1]
+        return evaluate(z)[1]
+
+    def halt(intermediate_result) -> None:  # scipy passes the iterate; the clock decides
+        if deadline is not None and time.perf_counter() >= deadline:
+            raise StopIteration
 
     res = minimize(
-        cost, np.zeros(x.size), jac=gradient,
+        cost, np.zeros(x.size), jac=gradient, callback=halt,
         constraints=bounds, method="SLSQP", options={"maxiter": iterations, "ftol": 1e-12},
     )
     return scaling.to_x(res.x), int(res.nit), scaling

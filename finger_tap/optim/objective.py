@@ -8,9 +8,9 @@ the sum of squares of the residual vector
     r = [sqrt(mu w) a_f, sqrt(mu w) a_e, sqrt((1 - mu) w) (theta - theta_d) / A],
 
 w the trapezoid weights over N tau_d. Costs come from the compiled
-:class:`~finger_tap.optim.batch.BatchSimulator`; residuals from the same compiled RK4
-integrator, all members of a batch in parallel, so a finite-difference Jacobian or
-gradient is one batch of 2K + 2 (forward) or 4K + 3 (central) simulations.
+:class:`~finger_tap.optim.batch.BatchSimulator` (all members of a batch in parallel);
+the gradient of J and the Jacobian of r are exact, the derivatives of the discrete
+simulation itself (:class:`~finger_tap.optim.derivatives.TaskDerivatives`).
 """
 
 from __future__ import annotations
@@ -19,12 +19,10 @@ import threading
 
 import numpy as np
 
-from finger_tap.model import Plant
+from finger_tap.model import Plant, State
 from finger_tap.optim.batch import BatchSimulator
+from finger_tap.optim.derivatives import TaskDerivatives
 from finger_tap.optim.task import Task
-
-#: Finite-difference step on the coefficients (u is O(1); J is smooth at the fixed RK4 step).
-FD_STEP = 1e-6
 
 
 class Cancelled(Exception):  # noqa: N818 (the name is the public contract)
@@ -32,30 +30,36 @@ class Cancelled(Exception):  # noqa: N818 (the name is the public contract)
 
 
 class Objective:
-    """J, J1, J2, residuals and derivatives of one task; counts simulations, honours a cancel event."""
+    """J, J1, J2, residuals and their exact derivatives for one task; counts simulations, honours a cancel event.
 
-    def __init__(self, plant: Plant, task: Task, cancel: threading.Event | None = None):
+    Runs start from the task's start, or all from ``start`` (a re-plan from the state the
+    finger is in), over the task's duration or a horizon [``start_time``, ``start_time`` +
+    ``t_end``] of the motion (s). ``simulations`` counts forward runs: a batch of B costs B,
+    a gradient or a Jacobian one (its recording pass; it costs 2.7-4.3 simulations' time,
+    docs/OPTIMIZATION.md).
+    """
+
+    def __init__(self, plant: Plant, task: Task, cancel: threading.Event | None = None, *,
+                 start: State | None = None, start_time: float = 0.0, t_end: float | None = None):
         self.plant = plant
         self.task = task
-        self.simulator = BatchSimulator(plant, task)
+        self.simulator = BatchSimulator(plant, task, start, start_time, t_end)
+        self.derivatives = TaskDerivatives.of(plant, task, start_time, t_end)
+        self._x0 = None if start is None else np.array(start.array)
         self.n_coefficients = task.n_coefficients
         self.size = 2 * self.n_coefficients
         self.cancel = cancel
         self.simulations = 0
+        self._lock = threading.Lock()
         #: Lowest excitation the optimizer uses: a_min (below it u acts as a_min; see feasibility).
         self.lower = plant.muscle.minimum_activation
-        grid = self.simulator.grid
-        weights = np.full(grid.n_steps + 1, grid.step / grid.t_end)
-        weights[[0, -1]] *= 0.5
-        mu = task.effort_weight
-        self._effort_weight = np.sqrt(mu * weights)
-        self._tracking_weight = np.sqrt((1.0 - mu) * weights) / task.amplitude
 
     def _count(self, x: np.ndarray) -> np.ndarray:
         if self.cancel is not None and self.cancel.is_set():
             raise Cancelled("optimization cancelled")
         x = np.asarray(x, dtype=float).reshape(-1, self.size)
-        self.simulations += x.shape[0]
+        with self._lock:  # the local stage's starts share the objective from two threads
+            self.simulations += x.shape[0]
         return x
 
     def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,47 +76,24 @@ class Objective:
         return float(self.costs(x)[0])
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        """(B, 3 (n + 1)) residual vectors of a batch x (B, 30); J = sum of squares of each row."""
+        """(B, 3 (n + 1)) residual vectors of a batch x (B, 30) from the task's start; J = each row's sum of squares."""
         x = self._count(x)
         sim = self.simulator
         states = sim.states(x.reshape(-1, 2, self.n_coefficients))
-        return np.concatenate([
-            states[:, :, 2] * self._effort_weight,
-            states[:, :, 3] * self._effort_weight,
-            (states[:, :, 0] - sim.theta_d) * self._tracking_weight,
-        ], axis=1)
+        effort, tracking = self.derivatives.residual_weights
+        return np.concatenate([states[:, :, 2] * effort, states[:, :, 3] * effort,
+                               (states[:, :, 0] - sim.theta_d) * tracking], axis=1)
+
+    def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """J(x) and its exact gradient dJ/dx (30,) (adjoint pass, about 3 simulations' time on one core).
+
+        From the task's start the gradient includes that start's dependence on u(0).
+        """
+        self._count(x)
+        g = self.derivatives.cost_gradient(np.asarray(x, dtype=float).reshape(2, -1), self._x0)
+        return g.cost, g.gradient.ravel()
 
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals r(x) (m,) and their central-difference Jacobian (m, 30), in one batch."""
-        x = np.asarray(x, dtype=float).ravel()
-        eye = FD_STEP * np.eye(self.size)
-        r = self.residuals(np.vstack([x, x + eye, x - eye]))
-        return r[0], (r[1 : self.size + 1] - r[self.size + 1 :]).T / (2.0 * FD_STEP)
-
-    def cost_and_directional_gradient(self, x: np.ndarray, directions: np.ndarray, central: bool = False,
-                                      step: float = FD_STEP, cost: float | None = None) -> tuple[float, np.ndarray]:
-        """J(x) and the differences of J along the columns d_i of ``directions``: dJ/dz for x = x0 + S z.
-
-        Forward, (J(x + h d_i) - J(x)) / h, 2K + 2 simulations; or central,
-        (J(x + h d_i) - J(x - h d_i)) / 2h, 4K + 3; h = ``step``. The Gauss-Newton scaling
-        makes J's curvature about 1 only along its stiff directions; along its flattest ones
-        the true curvature is far larger (the a_min clamp, large residuals), so the local
-        stage uses a much smaller step than FD_STEP (:data:`finger_tap.optim.local.DIRECTION_STEP`).
-        ``cost``, J(x) if already known, leaves x out of the forward batch (an even batch of 2K
-        splits evenly over two cores).
-        """
-        x = np.asarray(x, dtype=float).ravel()
-        steps = step * np.asarray(directions).T
-        if central:
-            j = self.costs(np.vstack([x, x + steps, x - steps]))
-            n = steps.shape[0]
-            return float(j[0]), (j[1 : n + 1] - j[n + 1 :]) / (2.0 * step)
-        if cost is not None:
-            return float(cost), (self.costs(x + steps) - cost) / step
-        j = self.costs(np.vstack([x, x + steps]))
-        return float(j[0]), (j[1:] - j[0]) / step
-
-    def cost_and_gradient(self, x: np.ndarray, central: bool = False) -> tuple[float, np.ndarray]:
-        """J(x) and dJ/dx by forward (or central) differences of J, in one batch (along the coefficient axes)."""
-        return self.cost_and_directional_gradient(x, np.eye(self.size), central=central)
-
+        """Residuals r(x) (m,) and their exact Jacobian (m, 30) (tangent pass, about 4 simulations' time)."""
+        self._count(x)
+        return self.derivatives.residual_jacobian(np.asarray(x, dtype=float).reshape(2, -1), self._x0)

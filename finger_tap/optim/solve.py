@@ -18,9 +18,11 @@ Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -37,6 +39,10 @@ from finger_tap.optim.task import Task, check_reachable
 
 #: Two starts closer than this (Euclidean, in coefficients) count as one.
 DISTINCT = 1e-3
+#: A start whose J is within AGREE (relative) of a better start's, with coefficients within SAME_BASIN
+#: of its norm, is in that start's basin and stops (docs/OPTIMIZATION.md, "Exact gradients in the solver").
+AGREE = 1e-2
+SAME_BASIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -46,8 +52,8 @@ class SolveSettings:
     seed: int = 0  #: seeds CMA-ES; same seed and inputs give the same result
     starts: int = 3  #: local solves, each from its own CMA-ES run
     global_evaluations: int = 420  #: CMA-ES budget, simulations, shared equally by the starts' runs
-    sqp_iterations: int = 20  #: SLSQP iterations per round
-    sqp_rounds: int = 6  #: rescaled SLSQP rounds per start and phase at most
+    sqp_iterations: int = 40  #: SLSQP iterations per round
+    sqp_rounds: int = 3  #: rescaled SLSQP rounds per start and phase at most
     tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the phase
     race_margin: float = 0.5  #: after round k, a start whose J exceeds the leader's by race_margin / k is dropped
     polish_rounds: int = 0  #: rounds per start after its schedule, no tolerance (see LocalSearch)
@@ -129,6 +135,17 @@ def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.
     return chosen
 
 
+def _twin(search: LocalSearch, others: list[LocalSearch]) -> LocalSearch | None:
+    """A start at least as good as ``search`` and in the same basin (J within AGREE, coefficients within
+    SAME_BASIN of its norm), which makes ``search`` redundant; the lower index wins a tie."""
+    for other in others:
+        ahead = other.best_J < search.best_J or (other.best_J == search.best_J and other.index < search.index)
+        if (ahead and search.best_J <= (1.0 + AGREE) * other.best_J
+                and np.linalg.norm(search.best_x - other.best_x) <= SAME_BASIN * np.linalg.norm(other.best_x)):
+            return other
+    return None
+
+
 class _Solve:
     """One run of the pipeline of the module docstring, stage by stage."""
 
@@ -181,12 +198,16 @@ class _Solve:
         order = self.task.fourier_order
         constraints, check = constraint_matrix(order), constraint_matrix(order, FINE_FACTOR)
         searches = [LocalSearch(self.objective, x, constraints, check, iterations=s.sqp_iterations,
-                                rounds=s.sqp_rounds, tolerance=s.tolerance, polish=s.polish_rounds) for x in starts]
-        while not all(search.done for search in searches):
-            for k, search in enumerate(searches):
-                if not search.done:
-                    self.say(f"start {k + 1}/{len(searches)}: {search.round()}")
-            self.race(searches)
+                                rounds=s.sqp_rounds, tolerance=s.tolerance, polish=s.polish_rounds, index=k)
+                    for k, x in enumerate(starts)]
+        # the starts are independent between two races: their rounds run on both cores (the compiled passes
+        # and SLSQP release the GIL), and each start's path is the same as run one after another
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            while not all(search.done for search in searches):
+                running = [(k, search) for k, search in enumerate(searches) if not search.done]
+                for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):
+                    self.say(f"start {k + 1}/{len(searches)}: {summary}")
+                self.race(searches)
         return searches
 
     def race(self, searches: list[LocalSearch]) -> None:
@@ -204,6 +225,13 @@ class _Solve:
                     else search.best_J > (1.0 + margin) * leader):
                 search.stop()
                 self.say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
+                continue
+            group = searches[:n_base] if k < n_base else searches
+            twin = _twin(search, [other for other in group if other is not search])
+            if twin is not None:
+                search.stop()
+                self.say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
+                         f"(J = {search.best_J:.6g}, {twin.best_J:.6g})")
 
     def solution(self, searches: list[LocalSearch]) -> Solution:
         """The best start's optimum, repaired onto [0, 1] (only a rare overshoot above 1 moves it), re-simulated."""

@@ -1,0 +1,102 @@
+"""Warm-started re-planning: the best feasible excitation for a horizon from a given state, by a deadline.
+
+The closed loop re-plans once per period from the state the finger is in, and the study's
+sweep continues from a neighbour's optimum; both start from a previous optimum and need an
+answer in bounded time. :func:`replan` optimizes the 30 coefficients for the horizon
+[t0, t0 + T] of the motion (default: one period from t0) from the given start state, by the
+local stage's rounds (:class:`~finger_tap.optim.local.LocalSearch`: exact gradients in the
+Gauss-Newton scaling, every kept iterate feasible on the fine grid), warm: the previous
+optimum already uses the range below a_min, so only the last phase (0 <= u <= 1) runs.
+When the deadline comes, the rounds stop after their current SLSQP iteration and the best
+feasible plan so far is returned: never worse than the previous excitation from that state.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+from threadpoolctl import threadpool_limits
+
+from finger_tap.errors import InputError
+from finger_tap.model import Excitation, Plant, State
+from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
+from finger_tap.optim.local import LocalSearch
+from finger_tap.optim.objective import Objective
+from finger_tap.optim.task import Task
+
+#: Share of the time budget kept for the SLSQP iteration under way at the stop, the round's projection and
+#: the plan's evaluation (measured: docs/OPTIMIZATION.md, "Re-planning").
+RESERVE = 0.15
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """Budget of one re-plan besides its deadline."""
+
+    iterations: int = 20  #: SLSQP iterations per round
+    rounds: int = 4  #: rounds at most
+    tolerance: float = 1e-4  #: a round improving J by less than this (relative) ends the schedule
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """The best feasible excitation found for one horizon from one state."""
+
+    excitation: Excitation  #: the task's frequency and amplitude; u at the motion's time t (t0 <= t <= t0 + T)
+    J: float  #: mu J1 + (1 - mu) J2 over the horizon from the start state
+    J1: float  #: effort over the horizon
+    J2: float  #: tracking over the horizon
+    previous_cost: float  #: J of the previous excitation over the same horizon from the same state
+    start_time: float  #: t0, s: where on the motion (theta_d's phase) the horizon begins
+    horizon: float  #: T, s
+    rounds: int  #: SLSQP rounds run
+    sqp_iterations: int
+    simulations: int  #: forward runs (a gradient or a Jacobian counts one)
+    constraint_violation: float  #: max excursion of u outside [0, 1] on the 10x finer grid
+    converged: bool  #: the rounds ended by their schedule (False: the deadline stopped them)
+    seconds: float  #: wall time, s
+
+
+def replan(plant: Plant, task: Task, previous: Excitation, start: State, deadline_s: float, *,
+           start_time: float = 0.0, horizon: float | None = None, settings: ReplanSettings | None = None,
+           cancel: threading.Event | None = None) -> Plan:
+    """The best feasible plan for ``task`` over [start_time, start_time + horizon] (s; default one period)
+    from ``start``, warm-started at ``previous`` (any frequency: its coefficients are reused as a shape
+    over one period, like :func:`~finger_tap.optim.optimize`'s ``initial``), returned within about
+    ``deadline_s`` seconds of the call. Raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
+    """
+    clock = time.perf_counter()
+    with threadpool_limits(limits=1, user_api="blas"):  # small dense algebra: see optimize
+        return _replan(plant, task, previous, start, clock + float(deadline_s), clock, start_time, horizon,
+                       settings or ReplanSettings(), cancel)
+
+
+def _replan(plant: Plant, task: Task, previous: Excitation, start: State, deadline: float, clock: float,
+            start_time: float, horizon: float | None, s: ReplanSettings, cancel: threading.Event | None) -> Plan:
+    deadline_s = deadline - clock
+    if previous.order != task.fourier_order:
+        raise InputError(f"previous excitation has order {previous.order}, task.fourier_order is {task.fourier_order}")
+    if not (deadline_s > 0.0):
+        raise InputError(f"deadline_s must be a positive time in s, got {deadline_s!r}")
+    if not start.is_finite():
+        raise InputError(f"start state must be finite, got {start!r}")
+    order = task.fourier_order
+    horizon = task.period if horizon is None else float(horizon)
+    objective = Objective(plant, task, cancel, start=start, start_time=start_time, t_end=horizon)
+    search = LocalSearch(objective, repair(previous.linear, order).ravel(), constraint_matrix(order),
+                         constraint_matrix(order, FINE_FACTOR), iterations=s.iterations, rounds=s.rounds,
+                         tolerance=s.tolerance, relaxed=True)
+    stop = deadline - RESERVE * float(deadline_s)  # the last iteration, projection and evaluation fit after it
+    while not search.done and time.perf_counter() < stop:
+        search.round(deadline=stop)
+    x = search.best_x.reshape(2, -1)
+    J1, J2, J = (float(v[0]) for v in objective.terms(search.best_x))
+    return Plan(
+        excitation=Excitation.from_linear(task.frequency, x, task.amplitude), J=J, J1=J1, J2=J2,
+        previous_cost=float(search.start_J), start_time=float(start_time), horizon=horizon,
+        rounds=search.rounds_run, sqp_iterations=search.sqp_iterations, simulations=objective.simulations,
+        constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)), converged=search.done,
+        seconds=time.perf_counter() - clock,
+    )
