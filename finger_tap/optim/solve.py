@@ -51,7 +51,9 @@ class SolveSettings:
 
     seed: int = 0  #: seeds CMA-ES; same seed and inputs give the same result
     starts: int = 3  #: local solves, each from its own CMA-ES run
-    global_evaluations: int = 420  #: CMA-ES budget, simulations, shared equally by the starts' runs
+    #: CMA-ES budget, simulations, shared equally by the starts' runs; 0: no global stage (the feed-forward
+    #: guess and the caller's initial excitation are the starts)
+    global_evaluations: int = 420
     sqp_iterations: int = 40  #: SLSQP iterations per round
     sqp_rounds: int = 3  #: rescaled SLSQP rounds per start and phase at most
     tolerance: float = 1e-3  #: a round improving J by less than this (relative) ends the phase
@@ -181,6 +183,8 @@ class _Solve:
         # independent searches: which basin a run ends near depends on its seed (the generation bests of one
         # run were measured to lead to one basin, docs/OPTIMIZATION.md)
         s = self.settings
+        if s.global_evaluations == 0:  # no global stage: the candidates are the starts
+            return _distinct(ranked, len(ranked), [])
         origin = min(ranked, key=lambda item: item[0])[1]
         share = max(1, s.global_evaluations // s.starts)
         starts: list[np.ndarray] = []
