@@ -77,6 +77,7 @@ class LocalSearch:
         self.best_x, self.best_J = self.x, self.J
         #: best_J when the schedule ended (frozen then): what racing compares, so polishing cannot change it.
         self.schedule_J = self.J
+        self.schedule_x = self.x  #: best_x when the schedule ended (frozen then), as schedule_J
 
     def _violations(self, lower: float, x: np.ndarray | None = None) -> np.ndarray:
         u = self.check @ (self.x if x is None else x)
@@ -115,7 +116,7 @@ class LocalSearch:
                 self.done = not self.polishing
                 self.x, self.J = self.best_x, self.best_J
         if not self.polishing:
-            self.schedule_J = self.best_J
+            self.schedule_J, self.schedule_x = self.best_J, self.best_x
         return summary
 
     def stop(self) -> None:

@@ -137,13 +137,19 @@ def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.
     return chosen
 
 
-def _twin(search: LocalSearch, others: list[LocalSearch]) -> LocalSearch | None:
+def _twin(search: LocalSearch, others: list[LocalSearch], frozen: bool) -> LocalSearch | None:
     """A start at least as good as ``search`` and in the same basin (J within AGREE, coefficients within
-    SAME_BASIN of its norm), which makes ``search`` redundant; the lower index wins a tie."""
+    SAME_BASIN of its norm), which makes ``search`` redundant; the lower index wins a tie. ``frozen``
+    compares the results at the end of each schedule (polish rounds cannot change them)."""
+    def result(s: LocalSearch) -> tuple[float, np.ndarray]:
+        return (s.schedule_J, s.schedule_x) if frozen else (s.best_J, s.best_x)
+
+    J, x = result(search)
     for other in others:
-        ahead = other.best_J < search.best_J or (other.best_J == search.best_J and other.index < search.index)
-        if (ahead and search.best_J <= (1.0 + AGREE) * other.best_J
-                and np.linalg.norm(search.best_x - other.best_x) <= SAME_BASIN * np.linalg.norm(other.best_x)):
+        J_other, x_other = result(other)
+        ahead = J_other < J or (J_other == J and other.index < search.index)
+        near = np.linalg.norm(x - x_other) <= SAME_BASIN * np.linalg.norm(x_other)
+        if ahead and near and J <= (1.0 + AGREE) * J_other:
             return other
     return None
 
@@ -230,8 +236,9 @@ class _Solve:
                 search.stop()
                 self.say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
                 continue
-            group = searches[:n_base] if k < n_base else searches
-            twin = _twin(search, [other for other in group if other is not search])
+            # the base run's starts on their schedule's results, as the base run sees them
+            twin = _twin(search, [other for other in (searches[:n_base] if k < n_base else searches)
+                                  if other is not search], frozen=k < n_base)
             if twin is not None:
                 search.stop()
                 self.say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
