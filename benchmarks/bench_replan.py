@@ -51,7 +51,8 @@ def measure(label: str) -> None:
     plant, previous = default_plant(), load_coefficients(COEFFICIENTS)
     task = default_task().matching(previous)
     starts = _starts(REPLANS)
-    replan(plant, task, previous, starts[0][1], DEADLINE, start_time=starts[0][0])  # warm (JIT)
+    for t0, start in starts[:3]:  # warm: every compiled path (rounds, Jacobians) loaded before timing
+        replan(plant, task, previous, start, 5.0, start_time=t0)
     load = _load()
     wall, gain, stopped, iterations = [], [], 0, []
     for t0, start in starts:

@@ -12,6 +12,8 @@ Coefficient arrays here are (..., 2, 2K + 1), rows flexor and extensor.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from finger_tap.model.excitation import fourier_basis
@@ -24,13 +26,16 @@ GRID_PER_COEFFICIENT = 10
 FINE_FACTOR = 10
 
 
+@lru_cache(maxsize=16)  # read-only, built once per order (a re-plan needs both grids every call)
 def period_grid(order: int, factor: int = 1) -> np.ndarray:
     """Normalized basis matrix on ``factor * GRID_PER_COEFFICIENT * (2K + 1)`` points of one period.
 
     The frequency is 1 Hz; u is periodic, so sampling t / tau_d in [0, 1) covers every frequency.
     """
     n = factor * GRID_PER_COEFFICIENT * (2 * order + 1)
-    return fourier_basis(1.0, np.arange(n) / n, order)
+    basis = fourier_basis(1.0, np.arange(n) / n, order)
+    basis.setflags(write=False)
+    return basis
 
 
 def bound_violation(linear: np.ndarray, basis: np.ndarray) -> float:
@@ -60,11 +65,14 @@ def repair(linear: np.ndarray, order: int, lower: float = 0.0) -> np.ndarray:
     return linear
 
 
+@lru_cache(maxsize=16)  # read-only, built once per order (a re-plan needs both grids every call)
 def constraint_matrix(order: int, factor: int = 1) -> np.ndarray:
     """(2 M, 2 (2K + 1)) matrix G with u = G x for both muscles on the period grid (block diagonal)."""
     basis = period_grid(order, factor)
     zero = np.zeros_like(basis)
-    return np.block([[basis, zero], [zero, basis]])
+    matrix = np.block([[basis, zero], [zero, basis]])
+    matrix.setflags(write=False)
+    return matrix
 
 
 def least_distance(G: np.ndarray, h: np.ndarray) -> np.ndarray | None:

@@ -17,7 +17,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation, Plant, State
@@ -29,6 +29,9 @@ from finger_tap.optim.task import Task
 #: Share of the time budget kept for the SLSQP iteration under way at the stop, the round's projection and
 #: the plan's evaluation (measured: docs/OPTIMIZATION.md, "Re-planning").
 RESERVE = 0.15
+#: The BLAS libraries, found once (threadpool_limits scans the process's libraries on every call: 14 ms
+#: measured under load, a third of a re-plan's budget).
+_BLAS = ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ def replan(plant: Plant, task: Task, previous: Excitation, start: State, deadlin
     ``deadline_s`` seconds of the call. Raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
     """
     clock = time.perf_counter()
-    with threadpool_limits(limits=1, user_api="blas"):  # small dense algebra: see optimize
+    with _BLAS.limit(limits=1, user_api="blas"):  # small dense algebra: see optimize
         return _replan(plant, task, previous, start, clock + float(deadline_s), clock, start_time, horizon,
                        settings or ReplanSettings(), cancel)
 
