@@ -88,6 +88,7 @@ class LocalSearch:
         given; returns a one-line summary."""
         constraints = np.vstack([self.grid, self.check[self._exchanged]])
         raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations, deadline)
+        halted = deadline is not None and time.perf_counter() >= deadline
         self.rounds_run += 1
         self.sqp_iterations += nit
         self._exchanged |= self._violations(self.lower, raw)
@@ -103,6 +104,8 @@ class LocalSearch:
         stage = "polish" if self.polishing else f"u >= {self.lower:g}"
         summary = (f"SQP round {self.rounds_run} ({stage}): J = {J_new:.6g} after {nit} iterations, "
                    f"best {self.best_J:.6g}")
+        if halted:  # a round the deadline cut short says nothing about the schedule: it is not judged
+            return summary
         if self.polishing:
             self.polish -= 1
             self.done = gain <= 0 or self.polish <= 0
