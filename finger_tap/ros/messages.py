@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -181,12 +181,7 @@ class ExcitationStream:
             raise MessageError(f"excitation [{u_f!r}, {u_e!r}] outside [0, 1]")
         if len(data) > self.size + 64:  # room for a hand-typed layout, not for a flood of large arrays
             raise MessageError(f"{len(data)} bytes, far more than a muscle_excitation ({self.size} bytes)")
-        try:
-            return decode_excitation(deserialize_message(data, Float64MultiArray))
-        except MessageError:
-            raise
-        except Exception as exc:  # not even a Float64MultiArray: the CDR does not parse
-            raise MessageError(f"undecodable message ({exc})") from None
+        return _slow(data, Float64MultiArray, decode_excitation)
 
 
 def muscle_states_message() -> Float64MultiArray:
@@ -344,6 +339,16 @@ def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
     return stamp_ns(msg), float(position[0]), float(velocity[0])
 
 
+def _slow(data: bytes, cls: type, decode: Callable[[Any], Any]) -> Any:
+    """Deserialize a message that is not in a fixed layout and check it with ``decode``; MessageError if it is no
+    ``cls`` at all."""
+    try:
+        message = deserialize_message(data, cls)
+    except Exception as exc:  # not even this type: the CDR does not parse
+        raise MessageError(f"undecodable {cls.__name__} ({exc})") from None
+    return decode(message)
+
+
 class JointStream:
     """``joint_states`` / ``desired_joint_states`` as serialized messages: batches encoded at fixed offsets,
     each message decoded with every field checked (:func:`decode_joint_state`'s rules)."""
@@ -364,12 +369,7 @@ class JointStream:
         """(stamp ns, position rad, velocity rad/s) of a serialized JointState, or MessageError."""
         fast = self.layout.values(data)
         if fast is None:
-            try:
-                return decode_joint_state(deserialize_message(data, JointState))
-            except MessageError:
-                raise
-            except Exception as exc:
-                raise MessageError(f"undecodable JointState ({exc})") from None
+            return _slow(data, JointState, decode_joint_state)
         sec, nanosec, position, velocity, _ = fast
         if not (math.isfinite(position) and math.isfinite(velocity)):
             raise MessageError(f"non-finite position {position!r} or velocity {velocity!r}")
@@ -393,12 +393,7 @@ class MuscleStream:
         """(2, 5) muscle x field of a serialized message, or MessageError."""
         fast = self.layout.values(data)
         if fast is None:
-            try:
-                return decode_muscle_states(deserialize_message(data, Float64MultiArray))
-            except MessageError:
-                raise
-            except Exception as exc:
-                raise MessageError(f"undecodable muscle_states ({exc})") from None
+            return _slow(data, Float64MultiArray, decode_muscle_states)
         values = np.array(fast)
         if not np.all(np.isfinite(values)):
             raise MessageError("non-finite value in the data")
