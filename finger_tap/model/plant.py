@@ -29,12 +29,19 @@ THELEN = "Thelen 2003 as in OpenSim 4.6 Thelen2003Muscle"
 OURS = "finger_tap's choice, docs/MODEL.md"
 
 
+#: Optimal fibre length (paper) and tendon slack length (ours) of both muscles, m; the path at theta = 0 is their
+#: sum (the fibre at optimal length and the tendon at slack with no force).
+OPTIMAL_FIBER_LENGTH = 0.178
+TENDON_SLACK_LENGTH = 0.15
+PATH_LENGTH_AT_ZERO = round(OPTIMAL_FIBER_LENGTH + TENDON_SLACK_LENGTH, 12)  #: 0.328, not its float sum
+
+
 def _muscle_specs(name: str, force: float, pcsa: float) -> dict[str, Spec]:
     return {
         f"{name}.max_isometric_force": Spec(force, 0.0, INF, "N", f"F_max, {pcsa} cm^2 PCSA x 50 N/cm^2 ({PAPER})"),
-        f"{name}.optimal_fiber_length": Spec(0.178, 0.0, INF, "m", f"L_opt ({PAPER})"),
-        f"{name}.tendon_slack_length": Spec(0.15, 0.0, INF, "m", f"l_s ({OURS})"),
-        f"{name}.musculotendon_length_at_zero": Spec(0.328, 0.0, INF, "m",
+        f"{name}.optimal_fiber_length": Spec(OPTIMAL_FIBER_LENGTH, 0.0, INF, "m", f"L_opt ({PAPER})"),
+        f"{name}.tendon_slack_length": Spec(TENDON_SLACK_LENGTH, 0.0, INF, "m", f"l_s ({OURS})"),
+        f"{name}.musculotendon_length_at_zero": Spec(PATH_LENGTH_AT_ZERO, 0.0, INF, "m",
                                                      f"path length at theta = 0, L_opt + l_s ({OURS})"),
         f"{name}.moment_arm": Spec(0.01, 0.0, INF, "m", f"constant moment arm about the MCP joint ({PAPER})"),
     }
