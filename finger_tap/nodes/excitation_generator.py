@@ -12,6 +12,7 @@ latched ``excitation_coefficients``; a new set starts at the next period boundar
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType, JumpThreshold
@@ -25,14 +26,7 @@ from finger_tap.loop.playback import NS, Player
 from finger_tap.model import Excitation, load_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
-from finger_tap.ros.messages import (
-    ExcitationStream,
-    MessageError,
-    decode_coefficients,
-    joint_state_message,
-    schedule_message,
-    set_stamp,
-)
+from finger_tap.ros.messages import ExcitationStream, JointStream, MessageError, decode_coefficients, schedule_message
 from finger_tap.ros.qos import offered
 
 #: On sim time, publish_due also runs this often on the steady clock (s): a /clock step taken before the
@@ -69,7 +63,7 @@ class ExcitationGenerator(FingerTapNode):
         self.schedule_pub = self.create_publisher(Float64MultiArray, contract.EXCITATION_SCHEDULE.name,
                                                   offered(contract.EXCITATION_SCHEDULE))
         self._excitations = ExcitationStream()
-        self._desired = joint_state_message()
+        self._desired = JointStream()
         if path:
             self.player.play(load_coefficients(path, self.order))
             self.get_logger().info(f"coefficients from {path}")
@@ -105,7 +99,10 @@ class ExcitationGenerator(FingerTapNode):
                 return  # the samples stay due: sent once the simulator can receive them
         if not self.recorder.listens(self.excitation_pub, self.desired_pub, self.schedule_pub):
             return  # likewise until a recorder asked for listens
-        batch = self.player.due(self.get_clock().now().nanoseconds)
+        batch = self.player.due(self.get_clock().now().nanoseconds, time.monotonic_ns())
+        for line in self.player.events:
+            self.get_logger().warning(line)
+        self.player.events.clear()
         if batch is None:
             return
         for playback in batch.announcements:
@@ -114,12 +111,9 @@ class ExcitationGenerator(FingerTapNode):
                                    f"{playback.set_origin_ns * 1e-9:.6f} s")
         for data in self._excitations.encode(batch.excitation):
             self.excitation_pub.publish(data)
-        msg = self._desired
-        for k, theta, omega in zip(batch.desired.tolist(), batch.theta_d.tolist(), batch.omega_d.tolist(),
-                                   strict=True):
-            set_stamp(msg, int(batch.stamps[k]))
-            msg.position[0], msg.velocity[0] = theta, omega
-            self.desired_pub.publish(msg)
+        for data in self._desired.encode(batch.stamps[batch.desired], batch.theta_d, batch.omega_d,
+                                         np.zeros(batch.desired.size)):
+            self.desired_pub.publish(data)
 
     def _clock_source_listens(self) -> bool:
         """On sim time, whether a node publishing /clock (the simulator) subscribes to muscle_excitation.
