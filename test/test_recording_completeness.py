@@ -66,8 +66,9 @@ def assert_complete_from_the_start(record: Path, period_ns: int) -> None:
         if topic != "/clock":  # before the motion, paced /clock ticks at its start value before the recorder matched
             assert seq[0] == 1, (topic, "the first messages are missing")
     # joint_states: one every period from the motion's first sample on; the reference from before the first state
+    # (at the end the nodes stop one by one: which of them sent the last message is theirs to say, not the recording's)
     assert np.all(np.diff(joints) == period_ns)
-    assert desired[0] <= joints[0] and desired[-1] >= joints[-1] - period_ns
+    assert desired[0] <= joints[0] and np.all(np.diff(desired) == period_ns)
     assert len(found["/muscle_states"]) == len(found["/joint_states"])
 
 
