@@ -28,13 +28,16 @@ default) gives a node these calls:
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSCompatibility, QoSProfile, ReliabilityPolicy, qos_check_compatible
 from std_msgs.msg import String
 
-from finger_tap.nodes.common import FingerTapNode
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
+
+if TYPE_CHECKING:  # the recorder imports this module's constants without the model (numba) behind FingerTapNode
+    from finger_tap.nodes.common import FingerTapNode
 
 #: Wall seconds a lockstep step waits for the recorder to move on before it goes on without it.
 WAIT_TIMEOUT = 10.0
