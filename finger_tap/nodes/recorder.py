@@ -34,6 +34,7 @@ On exit it prints one line per topic: messages received, written and missing.
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 import time
@@ -53,6 +54,7 @@ from finger_tap.errors import InputError
 from finger_tap.io.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, DiskFullError
 from finger_tap.io.completeness import Completeness
 from finger_tap.io.mcap_bag import QosOffer
+from finger_tap.io.share import share_file
 from finger_tap.nodes.recorder_link import PROGRESS, PROGRESS_QOS, STOPPED, progress_text
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 
@@ -280,8 +282,25 @@ class Recorder(Node):
             print(f"recorder: {sum(written.values())} messages -> {self.bag.layout.root}{note}", flush=True)
 
 
+#: The recorder's own Fast DDS profile (a shared-memory port deep enough for a lockstep window of every topic).
+TRANSPORT_PROFILE = "config/recorder_fastdds.xml"
+
+
+def use_recorder_transport() -> None:
+    """Before rclpy starts: with Fast DDS, and no profiles file of the user's, use :data:`TRANSPORT_PROFILE`."""
+    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return
+    if os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        return
+    try:
+        os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(share_file(TRANSPORT_PROFILE))
+    except InputError:
+        pass  # not installed: Fast DDS's defaults
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM (or a full disk), then drain and finalize the file."""
+    use_recorder_transport()
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -14,8 +14,10 @@ default) gives a node these calls:
   and the recorder's progress reaches this node. The simulator holds ``/clock`` (so, in
   lockstep, the motion) and the generator its first samples until then.
 - :meth:`RecorderLink.sent` and :meth:`RecorderLink.wait_taken` (lockstep): before ``/clock``
-  moves on, wait until the recorder has taken every state sample sent before the previous step
-  (one window may be in flight, so a recorder that keeps up costs no waiting). The recorder
+  moves on, wait until the recorder has taken every state sample sent, and every command used,
+  before the previous step (one window may be in flight, so a recorder that keeps up costs no
+  waiting). A message the transport dropped on its way to the recorder then stalls the loop
+  until the reliable writer sends it again, while it still holds it, instead of being lost. The recorder
   publishes what it has taken on ``<recorder>/progress`` (std_msgs/String ``topic=sequence``
   pairs: the highest DDS publication sequence number taken per topic, or ``stopped``).
   DDS acknowledgements would not do: a reliable reader acknowledges on receipt, not when the
@@ -28,6 +30,7 @@ default) gives a node these calls:
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from rclpy.publisher import Publisher
@@ -41,6 +44,8 @@ if TYPE_CHECKING:  # the recorder imports this module's constants without the mo
 
 #: Wall seconds a lockstep step waits for the recorder to move on before it goes on without it.
 WAIT_TIMEOUT = 10.0
+#: A wait longer than this (s) is logged (a message the transport dropped, sent again on the writer's heartbeat).
+LONG_WAIT = 0.5
 #: The recorder's progress topic, relative to its node name.
 PROGRESS = "progress"
 #: What a stopped recorder publishes on its progress topic.
@@ -77,7 +82,7 @@ class RecorderLink:
         self._listening = not self.name
         self._given_up = not self.name
         self._sent = 0
-        self._target = 0
+        self._targets: dict[str, int] = {}
         self._clock_ns: int | None = None
         self._taken: dict[str, int] = {}
         self._progress = None
@@ -112,30 +117,37 @@ class RecorderLink:
         """``count`` more messages went out on each of the publishers :meth:`wait_taken` waits for."""
         self._sent += count
 
-    def wait_taken(self, clock_ns: int, *publishers: Publisher) -> None:
-        """Lockstep, before /clock moves on to ``clock_ns``: wait until the recorder has taken, on each of
-        ``publishers``' topics, every message sent before the previous step (one window in flight). A /clock sent
-        again with the same value is no step."""
+    def wait_taken(self, clock_ns: int, publishers: Sequence[Publisher], received: Mapping[str, int]) -> None:
+        """Lockstep, before /clock moves on to ``clock_ns``: wait until the recorder has taken what was sent before
+        the previous step (one window in flight): on each of ``publishers``' topics every message they sent, and on
+        each topic of ``received`` (the commands this node takes) every message up to that sequence number. A /clock
+        sent again with the same value is no step."""
         if clock_ns == self._clock_ns:
             return
         self._clock_ns = clock_ns
-        target, self._target = self._target, self._sent
-        if self._given_up or target == 0:
+        now = {p.topic_name: self._sent for p in publishers} | dict(received)
+        targets, self._targets = self._targets, now
+        if self._given_up or not any(targets.values()):
             return
-        topics = [p.topic_name for p in publishers]
-        deadline = time.monotonic() + WAIT_TIMEOUT
-        next_look = time.monotonic() + 1.0
+        started = time.monotonic()
+        deadline = started + WAIT_TIMEOUT
+        next_look = started + 1.0
         while True:
             self._read_progress()
-            if self._given_up or all(self._taken.get(t, 0) >= target for t in topics):
+            behind = {t: n for t, n in targets.items() if self._taken.get(t, 0) < n}
+            if self._given_up or not behind:
+                waited = time.monotonic() - started
+                if waited > LONG_WAIT:
+                    self.node.get_logger().info(f"lockstep waited {waited:.2f} s for recorder '{self.name}' to take "
+                                                "the previous window")
                 return
-            now = time.monotonic()
-            if now > deadline:
-                self._give_up(f"it has taken {min(self._taken.get(t, 0) for t in topics)} of {target} messages "
-                              f"after {WAIT_TIMEOUT:g} s")
+            now_s = time.monotonic()
+            if now_s > deadline:
+                self._give_up(", ".join(f"{t}: taken {self._taken.get(t, 0)} of {n}" for t, n in behind.items())
+                              + f" after {WAIT_TIMEOUT:g} s")
                 return
-            if now > next_look:  # still there?
-                next_look = now + 1.0
+            if now_s > next_look:  # still there?
+                next_look = now_s + 1.0
                 if self._progress.get_publisher_count() == 0:
                     self._give_up("it left")
                     return

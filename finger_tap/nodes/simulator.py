@@ -188,7 +188,8 @@ class Simulator(FingerTapNode):
             self.recorder.sent(len(out.samples))
         if out.clock_ns is not None and self.clock_pub is not None:
             if self.loop.lockstep:  # the recorder keeps up: the loop never runs more than a window ahead of it
-                self.recorder.wait_taken(out.clock_ns, self.joint_pub, self.muscle_pub)
+                self.recorder.wait_taken(out.clock_ns, (self.joint_pub, self.muscle_pub),
+                                         {self.excitation_sub.topic_name: (self.loop.stepper.next_sequence or 1) - 1})
             self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(out.clock_ns, NS)
             self.clock_pub.publish(self._clock_msg)
 
