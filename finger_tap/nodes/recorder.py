@@ -327,7 +327,9 @@ def main(args: list[str] | None = None) -> int:
     finally:
         node.stopping()
         node.close()
+        executor.remove_node(node)
         node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     return DISK_FULL_STATUS if node.failed is not None else 0
 
