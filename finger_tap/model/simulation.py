@@ -252,18 +252,25 @@ def total_cost(params: Parameters, effort: float, tracking: float) -> float:
 
 def simulate(params: Parameters, excitation: Excitation, t_end: float | None = None,
              theta0: float | None = None, omega0: float | None = None,
-             dt_out: float | None = None) -> Trajectory:
+             dt_out: float | None = None, state0: np.ndarray | None = None) -> Trajectory:
     """Simulate the finger driven by ``excitation`` from the MODEL.md initial state.
 
     ``t_end`` defaults to task.cycles / task.frequency (s); theta_d uses the task's
     amplitude and frequency. ``dt_out`` (s) sets the output spacing (default: every step).
+    ``state0`` (6,), if given, is the whole initial state instead (e.g. a periodic orbit's);
+    ``excitation`` is anything with ``evaluate(t) -> (len(t), 2)`` (also a table excitation).
     """
     task = params.task
     t_end = task.duration if t_end is None else float(t_end)
     grid = TimeGrid.make(t_end, params.simulation.time_step, dt_out)
     u = excitation.evaluate(grid.stage_times)
     theta_d_steps = desired_angle(grid.stage_times[::2], task.amplitude, task.frequency)
-    x0 = initial_state(params, u[0], theta0, omega0)
+    if state0 is None:
+        x0 = initial_state(params, u[0], theta0, omega0)
+    elif theta0 is not None or omega0 is not None:
+        raise ValueError("give either state0 or theta0/omega0, not both")
+    else:
+        x0 = np.array(state0, dtype=float).reshape(6)
     p = params.packed()
     states = np.empty((grid.n_steps // grid.stride + 1, 6))
     j1, j2 = _integrate(p, u, grid.step, x0, theta_d_steps, task.amplitude, states, grid.stride)
