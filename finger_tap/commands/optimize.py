@@ -1,4 +1,9 @@
-"""``finger-tap optimize``: optimal excitations for one tapping frequency, written as a coefficient file."""
+"""``finger-tap optimize``: optimal excitations for one tapping frequency, written as a coefficient file.
+
+With ``--free``, the excitations are free functions of time (direct collocation,
+:mod:`finger_tap.optim.free_control`) and the file is an excitation table
+(:mod:`finger_tap.model.table_excitation`); ``--periodic`` then solves for one steady cycle.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ from pathlib import Path
 
 from finger_tap.commands.common import add_params_argument, parameters_from, positive
 from finger_tap.errors import InputError
-from finger_tap.model import save_coefficients
+from finger_tap.model import Parameters, save_coefficients
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,22 +22,31 @@ def register(sub: argparse._SubParsersAction) -> None:
         "optimize",
         help="find the optimal excitations for one tapping frequency",
         description="Minimize J = mu J1 + (1 - mu) J2 over the 30 Fourier coefficients (CMA-ES, then SQP from "
-                    "several starts) and write the coefficient file (paper form) with the solve's metrics.",
+                    "several starts) and write the coefficient file (paper form) with the solve's metrics. With "
+                    "--free, over excitations free in time (Hermite-Simpson collocation, IPOPT) and write an "
+                    "excitation table with the solve's metrics.",
     )
     p.add_argument("--frequency", type=float, required=True, metavar="HZ", help="tapping frequency f_d, Hz")
     add_params_argument(p)
     p.add_argument("--amplitude", type=float, metavar="RAD", help="tapping amplitude A, rad (default: task.amplitude)")
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S",
                    help="finger mass and inertia multiplied by S (default 1)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global search (default 0)")
-    p.add_argument("--quick", action="store_true", help="small search budget (smoke runs, CI)")
-    p.add_argument("--out", required=True, metavar="C.yaml", help="coefficient file to write")
+    p.add_argument("--seed", type=int, metavar="N", help="seed of the global search (default 0; not with --free)")
+    p.add_argument("--quick", action="store_true",
+                   help="small search budget, or coarse meshes with --free (smoke runs, CI)")
+    p.add_argument("--free", action="store_true",
+                   help="excitations free in time (direct collocation); writes an excitation table")
+    p.add_argument("--periodic", action="store_true",
+                   help="with --free: one steady cycle (all states equal at 0 and one period, start free)")
+    p.add_argument("--out", required=True, metavar="C.yaml", help="coefficient file (or, with --free, table) to write")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from finger_tap.optim import SolveSettings, optimize
-
+    if args.periodic and not args.free:
+        raise InputError("--periodic needs --free (the Fourier solve is over three cycles from the fixed start)")
+    if args.free and args.seed is not None:
+        raise InputError("--seed applies to the Fourier solve's global search, not to --free")
     params = parameters_from(args)
     overrides = {"task.frequency": args.frequency}
     if args.amplitude is not None:
@@ -41,15 +55,43 @@ def run(args: argparse.Namespace) -> int:
     scale = positive("--mass-scale", args.mass_scale)
     if scale != 1.0:
         params = params.with_mass_scale(scale)
-    if args.seed < 0:
-        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    settings = dataclasses.replace(SolveSettings.quick() if args.quick else SolveSettings(), seed=args.seed)
-    solution = optimize(params, settings=settings, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {seed}")
     out = Path(args.out)
+    if args.free:
+        return _free(params, args.periodic, args.quick, out)
+    from finger_tap.optim import SolveSettings, optimize
+
+    settings = dataclasses.replace(SolveSettings.quick() if args.quick else SolveSettings(), seed=seed)
+    solution = optimize(params, settings=settings, progress=_progress)
     out.parent.mkdir(parents=True, exist_ok=True)
     metrics = solution.metrics()
     save_coefficients(out, solution.excitation, metrics)
-    for key, value in metrics.items():
-        print(f"{key}: {value:.6g}" if isinstance(value, float) else f"{key}: {value}")
+    _print_metrics(metrics)
     print(f"coefficients -> {out}")
     return 0
+
+
+def _free(params: Parameters, periodic: bool, quick: bool, out: Path) -> int:
+    """The free-control solve (collocation), written as an excitation table."""
+    from finger_tap.model.table_excitation import save_table
+    from finger_tap.optim.free_control import MeshSettings, optimize_free
+
+    solution = optimize_free(params, periodic=periodic, settings=MeshSettings.quick() if quick else MeshSettings(),
+                             progress=_progress)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    metrics = solution.metrics()
+    save_table(out, solution.excitation, metrics)
+    _print_metrics(metrics)
+    print(f"excitation table -> {out}")
+    return 0
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _print_metrics(metrics: dict) -> None:
+    for key, value in metrics.items():
+        print(f"{key}: {value:.6g}" if isinstance(value, float) else f"{key}: {value}")

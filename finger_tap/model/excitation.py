@@ -161,16 +161,20 @@ def excitation_from_mapping(doc: Any, order: int | None = None, source: str = "c
     return Excitation(frequency, arrays["flexor"], arrays["extensor"], amplitude).validated(order, source)
 
 
-def load_coefficients(path: str | Path, order: int | None = None) -> Excitation:
-    """Read and validate a coefficient YAML file (paper form)."""
+def read_document(path: str | Path) -> Any:
+    """The parsed YAML of an excitation file; :class:`CoefficientError` if it is missing or malformed."""
     path = Path(path)
     if not path.is_file():
         raise CoefficientError(f"coefficient file not found: {path}")
     try:
-        doc = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise CoefficientError(f"{path}: malformed YAML: {str(exc).splitlines()[0]}") from None
-    return excitation_from_mapping(doc, order, str(path))
+
+
+def load_coefficients(path: str | Path, order: int | None = None) -> Excitation:
+    """Read and validate a coefficient YAML file (paper form)."""
+    return excitation_from_mapping(read_document(path), order, str(path))
 
 
 def save_coefficients(path: str | Path, excitation: Excitation, metrics: Mapping[str, Any] | None = None) -> None:

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from finger_tap.errors import InputError
+from finger_tap.model.excitation import Excitation, excitation_from_mapping, read_document
 
 COLUMNS = ("t", "u_flexor", "u_extensor")
 INTERPOLATIONS = ("linear", "quadratic")
@@ -168,11 +169,10 @@ def save_table(path: str | Path, excitation: TableExcitation, metrics: Mapping[s
     doc["table"] = [[float(t), float(uf), float(ue)] for t, (uf, ue) in zip(excitation.t, excitation.u, strict=True)]
     if metrics:
         doc["metrics"] = dict(metrics)
+    how = "linearly" if excitation.interpolation == "linear" else "quadratically in triples of rows"
     Path(path).write_text(
-        "# finger_tap excitation table: rows [t (s), u_flexor, u_extensor], interpolated "
-        f"{excitation.interpolation}ly{' (triples of rows)' if excitation.interpolation == 'quadratic' else ''}, "
-        "clipped to [0, 1]\n"
-        + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100)
+        f"# finger_tap excitation table: rows [t (s), u_flexor, u_extensor], interpolated {how}, "
+        "clipped to [0, 1]\n" + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100)
     )
 
 
@@ -184,3 +184,14 @@ def _number(v: Any, key: str, source: str) -> float:
     if not _is_number(v) or not math.isfinite(v):
         raise TableError(f"{source}: '{key}' must be a finite number, got {v!r}")
     return float(v)
+
+
+def load_excitation(path: str | Path, order: int | None = None) -> Excitation | TableExcitation:
+    """Read either excitation file, told apart by its content: a table (a ``table`` key) or coefficients.
+
+    ``order`` is the Fourier order a coefficient file must have (None: any).
+    """
+    doc = read_document(path)
+    if is_table_document(doc):
+        return table_from_mapping(doc, str(path))
+    return excitation_from_mapping(doc, order, str(path))

@@ -70,11 +70,6 @@ class FreeSolution:
     theta_difference_fine: float  #: rad, the same for the replay at 1/FINE_STEP_DIVISOR of the step
     solve_seconds: float  #: wall time of the whole solve (all meshes, replay), s
 
-    @property
-    def J(self) -> float:
-        """Replayed J (the result)."""
-        return self.replay.cost
-
     def metrics(self) -> dict:
         """Plain numbers and strings for YAML/JSON (the table file's ``metrics``)."""
         last = self.mesh
@@ -133,7 +128,7 @@ def optimize_free(params: Parameters, *, periodic: bool = False, settings: MeshS
     result = FreeSolution(excitation=excitation, mesh=solution, replay=replay, meshes=tuple(meshes),
                           theta_difference=theta_difference(replay, solution),
                           theta_difference_fine=difference_fine, solve_seconds=time.perf_counter() - start)
-    say(f"replayed J = {result.J:.6g} (collocation {solution.J:.6g}), max |theta difference| = "
+    say(f"replayed J = {result.replay.cost:.6g} (collocation {solution.J:.6g}), max |theta difference| = "
         f"{result.theta_difference:.2e} rad, {result.solve_seconds:.1f} s")
     return result
 
@@ -170,7 +165,8 @@ def _feedforward(params: Parameters, task: TaskNumbers) -> tuple[np.ndarray, np.
     theta = task.amplitude * np.sin(w * t)
     a = np.clip(feedforward_guess(params).evaluate(t), p[L.A_MIN], 1.0)
     fibers = [
-        [static_fiber_length(a_m, musculotendon_length(q, p, base), p, base) for a_m, q in zip(a[:, m], theta, strict=True)]
+        [static_fiber_length(a_m, musculotendon_length(q, p, base), p, base)
+         for a_m, q in zip(a[:, m], theta, strict=True)]
         for m, base in enumerate((L.FLEXOR, L.EXTENSOR))
     ]
     x = np.column_stack([theta, w * task.amplitude * np.cos(w * t), a, *fibers])
