@@ -1,0 +1,84 @@
+"""Free-control collocation at 2, 4, 6, 7 Hz: IPOPT status, meshes, time, J (collocation, replayed), theta gap, peak u.
+
+Targets (issue 15): "Solve_Succeeded" at each frequency in at most 20 s each; replayed J at
+6 Hz at most 7.0e-3 (OpenSim Moco's, replayed through OpenSim); at no frequency above the
+Fourier optimum (the default solve, seed 0, run here). Then the periodic problem (one steady
+cycle) at the same frequencies. Timings are wall-clock and include whatever else runs on the
+machine: the 1-minute load average is printed before and after.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from finger_tap.model import Parameters, defaults
+from finger_tap.optim import optimize
+from finger_tap.optim.free_control import FINE_STEP_DIVISOR, FreeSolution, optimize_free, replay_solution
+
+FREQUENCIES = (2.0, 4.0, 6.0, 7.0)
+HEADER = ("| f (Hz) | IPOPT status (last mesh) | mesh (intervals) | iterations | wall (s) | J collocation | "
+          "J replayed | max abs dtheta (rad) | ... at step / 20 | simulator's own step error (rad) | "
+          "peak u flexor | peak u extensor |")
+
+
+def _row(params: Parameters, s: FreeSolution) -> str:
+    """One table row; the simulator's step error is max |theta| between its replays at its step and at 1/20 of it."""
+    m = s.metrics()
+    peak = s.excitation.u.max(axis=0)
+    fine = params.replace(**{"simulation.time_step": params.simulation.time_step / FINE_STEP_DIVISOR})
+    reference = replay_solution(fine, s.excitation, s.mesh)
+    step_error = np.abs(np.interp(s.replay.t, reference.t, reference.theta) - s.replay.theta).max()
+    return (f"| {params.task.frequency:g} | {m['ipopt_status']} | {', '.join(map(str, m['mesh']))} | "
+            f"{', '.join(map(str, m['iterations']))} | {m['solve_seconds']:.1f} | {m['J_collocation']:.5g} | "
+            f"{m['J']:.5g} | {m['max_theta_difference']:.1e} | {m['max_theta_difference_fine_step']:.1e} | "
+            f"{step_error:.1e} | {peak[0]:.3f} | {peak[1]:.3f} |")
+
+
+def _load() -> str:
+    return f"load average {os.getloadavg()[0]:.2f}"
+
+
+def transient() -> dict[float, float]:
+    """The 3-cycle problem from the fixed start; returns the replayed J per frequency."""
+    print(f"transient problem (3 cycles from the fixed start), {_load()}")
+    print(HEADER)
+    print("|" + "---|" * HEADER.count(" | ") + "---|")
+    replayed = {}
+    for f in FREQUENCIES:
+        params = defaults().replace(**{"task.frequency": f})
+        s = optimize_free(params)
+        replayed[f] = s.replay.cost
+        print(_row(params, s), flush=True)
+    print(f"[{_load()}; targets: Solve_Succeeded, <= 20 s each, 6 Hz J replayed <= 7.0e-3]")
+    return replayed
+
+
+def periodic() -> None:
+    print(f"\nperiodic problem (one steady cycle, start free; replayed from the orbit's start), {_load()}")
+    print(HEADER)
+    print("|" + "---|" * HEADER.count(" | ") + "---|")
+    for f in FREQUENCIES:
+        params = defaults().replace(**{"task.frequency": f})
+        print(_row(params, optimize_free(params, periodic=True)), flush=True)
+    print(f"[{_load()}]")
+
+
+def against_fourier(replayed: dict[float, float]) -> None:
+    print(f"\nagainst the Fourier optimum (default solve, seed 0), {_load()}")
+    print("| f (Hz) | J Fourier | J free (replayed) | free / Fourier |\n|---|---|---|---|")
+    for f, free in replayed.items():
+        fourier = optimize(defaults().replace(**{"task.frequency": f})).J
+        print(f"| {f:g} | {fourier:.5g} | {free:.5g} | {free / fourier:.3f} |", flush=True)
+    print(f"[{_load()}; target: free <= Fourier at every frequency]")
+
+
+def main() -> None:
+    replayed = transient()
+    periodic()
+    against_fourier(replayed)
+
+
+if __name__ == "__main__":
+    main()
