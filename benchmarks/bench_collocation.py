@@ -15,7 +15,7 @@ import numpy as np
 
 from finger_tap.model import Parameters, defaults
 from finger_tap.optim import optimize
-from finger_tap.optim.free_control import FINE_STEP_DIVISOR, FreeSolution, optimize_free, replay_solution
+from finger_tap.optim.free_control import FreeSolution, fine_step, optimize_free, replay_solution
 
 FREQUENCIES = (2.0, 4.0, 6.0, 7.0)
 HEADER = ("| f (Hz) | IPOPT status (last mesh) | mesh (intervals) | iterations | wall (s) | J collocation | "
@@ -27,8 +27,7 @@ def _row(params: Parameters, s: FreeSolution) -> str:
     """One table row; the simulator's step error is max |theta| between its replays at its step and at 1/20 of it."""
     m = s.metrics()
     peak = s.excitation.u.max(axis=0)
-    fine = params.replace(**{"simulation.time_step": params.simulation.time_step / FINE_STEP_DIVISOR})
-    reference = replay_solution(fine, s.excitation, s.mesh)
+    reference = replay_solution(fine_step(params), s.excitation, s.mesh)
     step_error = np.abs(np.interp(s.replay.t, reference.t, reference.theta) - s.replay.theta).max()
     return (f"| {params.task.frequency:g} | {m['ipopt_status']} | {', '.join(map(str, m['mesh']))} | "
             f"{', '.join(map(str, m['iterations']))} | {m['solve_seconds']:.1f} | {m['J_collocation']:.5g} | "

@@ -1,9 +1,9 @@
 """Hermite-Simpson direct collocation of the tapping problem with free excitations, solved by IPOPT.
 
 One mesh, one NLP: the horizon [0, T] is cut into N equal intervals of h = T / N; the
-decision variables are the six states and the two activation rates at the 2N + 1
-nodes and midpoints (separated Hermite-Simpson). Per interval k, with f the model's
-state rates (:mod:`finger_tap.optim.thelen_casadi`):
+decision variables are the six states at the 2N + 1 nodes and midpoints (separated
+Hermite-Simpson) and the two activation rates at the N + 1 nodes. Per interval k, with
+f the model's state rates (:mod:`finger_tap.optim.thelen_casadi`):
 
     x_{k+1} - x_k - h/6 (f_k + 4 f_m + f_{k+1}) = 0          (Simpson quadrature)
     x_m - (x_k + x_{k+1})/2 - h/8 (f_k - f_{k+1}) = 0        (cubic Hermite midpoint)
@@ -19,13 +19,19 @@ is r itself, bounded by ``activation_rate(a_min, a) <= r <= activation_rate(1, a
 (:func:`excitation_of_rate`). This is exact, not a smoothing: the same trajectories,
 with the kink outside the NLP. a(0) = u(0) becomes r(0) = 0.
 
+The rate is linear in each interval (its midpoint value the mean of the ends): with a
+free midpoint value the optimum chattered node against midpoint (J does not contain u,
+so the problem has singular arcs), and between the three points where its bounds are
+imposed the rate's quadratic asked for u from -0.19 to 1.08 (6 Hz, 150 intervals): clipped,
+the replay's J was 0.0155 against the collocation's 0.0069. With r linear, a is exactly
+quadratic in each interval and u leaves its bounds only by the little a's curvature gives.
+
 Excitations in [a_min, 1], not [0, 1]: the model clamps u to [a_min, 1] wherever it
 is used, so u in [0, a_min] acts exactly as a_min; nothing is lost. With a(0) = u(0)
 and u >= a_min the activations stay in [a_min, 1], so that bound on a is also exact.
 
-The excitation is replayed as the quadratic through its node, midpoint and node values
-in each interval (what Simpson's rule integrates exactly):
-:class:`finger_tap.model.table_excitation.TableExcitation`. J1 and J2 use Simpson's rule.
+The excitation a solution implies, u = a + tau(a, r) r along that linear r and quadratic
+a, is sampled for the replay by :func:`implied_excitation`. J1 and J2 use Simpson's rule.
 
 Transient problem: theta(0) = 0, omega(0) = 2 pi f A, a(0) = u(0), each fibre in
 static equilibrium (f_t = a f_l + f_pe) at t = 0, over ``cycles`` periods. Periodic
@@ -76,9 +82,14 @@ class TaskNumbers:
     periodic: bool  #: one steady period (True) or ``cycles`` periods from the fixed start
 
     @property
+    def periods(self) -> int:
+        """Periods in the horizon: one (periodic) or ``cycles``."""
+        return 1 if self.periodic else self.cycles
+
+    @property
     def horizon(self) -> float:
-        """T, s: one period (periodic) or ``cycles`` periods."""
-        return (1 if self.periodic else self.cycles) / self.frequency
+        """T, s."""
+        return self.periods / self.frequency
 
 
 @dataclass(frozen=True, eq=False)

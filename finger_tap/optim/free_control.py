@@ -52,6 +52,12 @@ class MeshSettings:
     theta_tolerance: float = 1e-3  #: ... with max |theta| difference to the fine-step replay below this, rad
     samples_per_interval: int = 8  #: table rows per mesh interval (even: quadratic triples)
 
+    def __post_init__(self):
+        if not (1 <= self.first <= self.finest):
+            raise ValueError(f"need 1 <= first <= finest intervals per period, got {self.first}, {self.finest}")
+        if self.samples_per_interval < 2 or self.samples_per_interval % 2:
+            raise ValueError(f"samples_per_interval must be even and at least 2, got {self.samples_per_interval}")
+
     @classmethod
     def quick(cls) -> MeshSettings:
         """Coarse meshes for smoke runs and tests (25 and 50 intervals per period)."""
@@ -93,6 +99,11 @@ def task_numbers(params: Parameters, periodic: bool) -> TaskNumbers:
     return TaskNumbers(task.frequency, task.amplitude, task.cycles, task.effort_weight, periodic)
 
 
+def fine_step(params: Parameters) -> Parameters:
+    """The same model with the simulator's step divided by :data:`FINE_STEP_DIVISOR` (the accuracy reference)."""
+    return params.replace(**{"simulation.time_step": params.simulation.time_step / FINE_STEP_DIVISOR})
+
+
 def optimize_free(params: Parameters, *, periodic: bool = False, settings: MeshSettings | None = None,
                   progress: Callable[[str], None] | None = None) -> FreeSolution:
     """Free-control optimum of ``params.task`` (transient, or ``periodic``), replayed by the simulator."""
@@ -100,18 +111,17 @@ def optimize_free(params: Parameters, *, periodic: bool = False, settings: MeshS
     start = time.perf_counter()
     task = task_numbers(params, periodic)
     p = params.packed()
-    periods = 1 if periodic else task.cycles
 
     def say(message: str) -> None:
         if progress is not None:
             progress(f"{task.frequency:g} Hz{' periodic' if periodic else ''}: {message}")
 
     guess = _feedforward(params, task)
-    fine = params.replace(**{"simulation.time_step": params.simulation.time_step / FINE_STEP_DIVISOR})
+    fine = fine_step(params)
     meshes: list[MeshSolution] = []
     per_period = settings.first
     while True:
-        solution = Transcription(p, task, per_period * periods).solve(*guess)
+        solution = Transcription(p, task, per_period * task.periods).solve(*guess)
         meshes.append(solution)
         excitation = _table(solution, p, task, settings.samples_per_interval)
         difference_fine = theta_difference(replay_solution(fine, excitation, solution), solution)
@@ -159,8 +169,7 @@ def _feedforward(params: Parameters, task: TaskNumbers) -> tuple[np.ndarray, np.
     """Initial guess (t, x, r): theta = theta_d, a = the feed-forward excitation (inverse dynamics,
     :func:`~finger_tap.optim.guess.feedforward_guess`), fibres in static equilibrium, r = 0."""
     p = params.packed()
-    periods = round(task.horizon * task.frequency)
-    t = np.linspace(0.0, task.horizon, GUESS_SAMPLES * periods + 1)
+    t = np.linspace(0.0, task.horizon, GUESS_SAMPLES * task.periods + 1)
     w = 2.0 * math.pi * task.frequency
     theta = task.amplitude * np.sin(w * t)
     a = np.clip(feedforward_guess(params).evaluate(t), p[L.A_MIN], 1.0)
