@@ -24,7 +24,8 @@ free midpoint value the optimum chattered node against midpoint (J does not cont
 so the problem has singular arcs), and between the three points where its bounds are
 imposed the rate's quadratic asked for u from -0.19 to 1.08 (6 Hz, 150 intervals): clipped,
 the replay's J was 0.0155 against the collocation's 0.0069. With r linear, a is exactly
-quadratic in each interval and u leaves its bounds only by the little a's curvature gives.
+quadratic in each interval; between the points u can leave [a_min, 1] only as far as the
+rate bounds curve along a (the replay clips that).
 
 Excitations in [a_min, 1], not [0, 1]: the model clamps u to [a_min, 1] wherever it
 is used, so u in [0, a_min] acts exactly as a_min; nothing is lost. With a(0) = u(0)
