@@ -13,23 +13,24 @@ import os
 
 import numpy as np
 
-from finger_tap.model import Parameters, defaults
-from finger_tap.optim import optimize
+from finger_tap.model import Plant, default_plant
+from finger_tap.optim import default_task, optimize
 from finger_tap.optim.free_control import FreeSolution, fine_step, optimize_free, replay_solution
 
 FREQUENCIES = (2.0, 4.0, 6.0, 7.0)
+PLANT = default_plant()
 HEADER = ("| f (Hz) | IPOPT status (last mesh) | mesh (intervals) | iterations | wall (s) | J collocation | "
           "J replayed | max abs dtheta (rad) | ... at step / 20 | simulator's own step error (rad) | "
           "peak u flexor | peak u extensor |")
 
 
-def _row(params: Parameters, s: FreeSolution) -> str:
+def _row(plant: Plant, s: FreeSolution) -> str:
     """One table row; the simulator's step error is max |theta| between its replays at its step and at 1/20 of it."""
     m = s.metrics()
     peak = s.excitation.u.max(axis=0)
-    reference = replay_solution(fine_step(params), s.excitation, s.mesh)
+    reference = replay_solution(fine_step(plant), s.problem, s.excitation, s.mesh)
     step_error = np.abs(np.interp(s.replay.t, reference.t, reference.theta) - s.replay.theta).max()
-    return (f"| {params.task.frequency:g} | {m['ipopt_status']} | {', '.join(map(str, m['mesh']))} | "
+    return (f"| {s.problem.task.frequency:g} | {m['ipopt_status']} | {', '.join(map(str, m['mesh']))} | "
             f"{', '.join(map(str, m['iterations']))} | {m['solve_seconds']:.1f} | {m['J_collocation']:.5g} | "
             f"{m['J']:.5g} | {m['max_theta_difference']:.1e} | {m['max_theta_difference_fine_step']:.1e} | "
             f"{step_error:.1e} | {peak[0]:.3f} | {peak[1]:.3f} |")
@@ -46,10 +47,9 @@ def transient() -> dict[float, float]:
     print("|" + "---|" * HEADER.count(" | ") + "---|")
     replayed = {}
     for f in FREQUENCIES:
-        params = defaults().replace(**{"task.frequency": f})
-        s = optimize_free(params)
-        replayed[f] = s.replay.cost
-        print(_row(params, s), flush=True)
+        s = optimize_free(PLANT, default_task().replace(frequency=f))
+        replayed[f] = s.cost
+        print(_row(PLANT, s), flush=True)
     print(f"[{_load()}; targets: Solve_Succeeded, <= 20 s each, 6 Hz J replayed <= 7.0e-3]")
     return replayed
 
@@ -59,8 +59,7 @@ def periodic() -> None:
     print(HEADER)
     print("|" + "---|" * HEADER.count(" | ") + "---|")
     for f in FREQUENCIES:
-        params = defaults().replace(**{"task.frequency": f})
-        print(_row(params, optimize_free(params, periodic=True)), flush=True)
+        print(_row(PLANT, optimize_free(PLANT, default_task().replace(frequency=f), periodic=True)), flush=True)
     print(f"[{_load()}]")
 
 
@@ -68,7 +67,7 @@ def against_fourier(replayed: dict[float, float]) -> None:
     print(f"\nagainst the Fourier optimum (default solve, seed 0), {_load()}")
     print("| f (Hz) | J Fourier | J free (replayed) | free / Fourier |\n|---|---|---|---|")
     for f, free in replayed.items():
-        fourier = optimize(defaults().replace(**{"task.frequency": f})).J
+        fourier = optimize(PLANT, default_task().replace(frequency=f)).J
         print(f"| {f:g} | {fourier:.5g} | {free:.5g} | {free / fourier:.3f} |", flush=True)
     print(f"[{_load()}; target: free <= Fourier at every frequency]")
 

@@ -9,26 +9,28 @@ import numpy as np
 import pytest
 import yaml
 
-from finger_tap.model import defaults, load_coefficients, simulate
+from finger_tap.model import State, default_plant, load_coefficients
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate
 from finger_tap.model.table_excitation import load_excitation
+from finger_tap.optim import default_task
 from finger_tap.optim.collocation import excitation_of_rate
 from finger_tap.optim.free_control import MeshSettings, optimize_free
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-P = defaults()
-p = P.packed()
+PLANT = default_plant()
+p = PLANT.packed
+TASK_6HZ = default_task().replace(frequency=6.0)
 
 
 @pytest.fixture(scope="module")
 def transient_2hz():
-    return optimize_free(P.replace(**{"task.frequency": 2.0}), settings=MeshSettings.quick())
+    return optimize_free(PLANT, default_task().replace(frequency=2.0), settings=MeshSettings.quick())
 
 
 @pytest.fixture(scope="module")
 def periodic_6hz():
-    return optimize_free(P.replace(**{"task.frequency": 6.0}), periodic=True, settings=MeshSettings.quick())
+    return optimize_free(PLANT, TASK_6HZ, periodic=True, settings=MeshSettings.quick())
 
 
 def test_excitation_of_rate_inverts_the_model_activation_rate():
@@ -47,11 +49,13 @@ def test_small_mesh_at_2hz_converges_and_its_replay_beats_the_fourier_optimum(tr
     # example file's, by that file's metrics and by simulating the file here
     fourier = load_coefficients(CONFIG / "example_coefficients.yaml")
     fourier_J = yaml.safe_load((CONFIG / "example_coefficients.yaml").read_text())["metrics"]["J"]
-    assert simulate(P.replace(**{"task.frequency": 2.0}), fourier).cost == pytest.approx(fourier_J, rel=1e-6)
-    assert s.replay.cost <= fourier_J
+    task = default_task().matching(fourier)
+    run = task.simulate(PLANT, fourier)
+    assert task.cost(run.effort, run.tracking) == pytest.approx(fourier_J, rel=1e-6)
+    assert s.cost <= fourier_J
     # the collocation trajectory is the simulator's, and so is J
     assert s.theta_difference < 1e-3
-    assert s.replay.cost == pytest.approx(s.mesh.J, rel=2e-2)
+    assert s.cost == pytest.approx(s.mesh.J, rel=2e-2)
     # the transcription's start: theta_d(0), theta_d'(0), a(0) = u(0), fibres static
     assert s.mesh.x[0, 0] == 0.0 and s.mesh.x[0, 1] == pytest.approx(2 * np.pi * 2.0 * 0.31)
     np.testing.assert_allclose(s.mesh.x[0, 2:4], s.mesh.u[0], atol=1e-8)
@@ -73,7 +77,7 @@ def test_periodic_solution_ends_where_it_starts_and_so_does_its_replay(periodic_
     np.testing.assert_allclose(end[2:4], start[2:4], atol=1e-3)
     np.testing.assert_allclose(end[4:6], start[4:6], atol=2e-5)  # m, of the 6 mm tendon stretch at F_max
     assert r.t[-1] == pytest.approx(1.0 / 6.0)
-    assert s.replay.cost == pytest.approx(s.mesh.J, rel=1e-2)
+    assert s.cost == pytest.approx(s.mesh.J, rel=1e-2)
     assert s.metrics()["start_state"] == pytest.approx(list(start))
 
 
@@ -94,8 +98,8 @@ def test_optimize_free_writes_a_table_that_simulate_replays_to_its_metrics(tmp_p
         assert key in metrics
     # `simulate` from the orbit's start over one period reproduces the written J
     excitation = load_excitation(out)
-    replay = simulate(P.replace(**{"task.frequency": 6.0}), excitation, t_end=1 / 6, state0=metrics["start_state"])
-    assert replay.cost == pytest.approx(metrics["J"], rel=1e-12)
+    replay = TASK_6HZ.simulate(PLANT, excitation, start=State(np.array(metrics["start_state"])), t_end=1 / 6)
+    assert TASK_6HZ.cost(replay.effort, replay.tracking) == pytest.approx(metrics["J"], rel=1e-12)
     assert "6 Hz periodic:" in res.stderr  # progress lines
     res = finger_tap("simulate", "--coefficients", str(out), "--out", str(tmp_path / "t.csv"))
     assert res.returncode == 0, res.stderr

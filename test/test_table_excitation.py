@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.model import Excitation, defaults, simulate
+from finger_tap.model import Excitation, default_plant
 from finger_tap.model.table_excitation import TableError, TableExcitation, load_excitation, save_table
+from finger_tap.optim import default_task
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -60,8 +61,8 @@ def test_table_file_round_trip_and_detection_by_content(tmp_path):
     np.testing.assert_array_equal(loaded.t, table.t)
     np.testing.assert_array_equal(loaded.u, table.u)
     assert isinstance(load_excitation(CONFIG / "example_coefficients.yaml", 7), Excitation)
-    params = defaults()
-    assert simulate(params, loaded, t_end=0.5).cost == simulate(params, table, t_end=0.5).cost
+    plant, task = default_plant(), default_task()
+    assert task.simulate(plant, loaded, t_end=0.5).tracking == task.simulate(plant, table, t_end=0.5).tracking
 
 
 def test_simulate_command_replays_a_table_as_the_library_does(tmp_path):
@@ -70,8 +71,9 @@ def test_simulate_command_replays_a_table_as_the_library_does(tmp_path):
     res = finger_tap("simulate", "--coefficients", str(path), "--t-end", "0.5", "--out", str(tmp_path / "t.csv"))
     assert res.returncode == 0, res.stderr
     printed = float(next(line for line in res.stdout.splitlines() if line.startswith("J  =")).split()[2])
-    params = defaults().replace(**{"task.frequency": 2.0, "task.amplitude": 0.31})
-    assert printed == pytest.approx(simulate(params, _table(), t_end=0.5).cost, rel=1e-5)
+    task = default_task().matching(_table())
+    run = task.simulate(default_plant(), _table(), t_end=0.5)
+    assert printed == pytest.approx(task.cost(run.effort, run.tracking), rel=1e-5)
 
 
 GOOD = "frequency: 2.0\ncolumns: [t, u_flexor, u_extensor]\n"

@@ -10,14 +10,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from finger_tap.model import defaults
+from finger_tap.model import default_plant
 from finger_tap.model import layout as L
 from finger_tap.model import muscle as M
 from finger_tap.model.dynamics import derivatives
 from finger_tap.optim import thelen_casadi as S
 
-P = defaults()
-p = P.packed()
+p = default_plant().packed
 pv = [float(v) for v in p]
 RTOL = 1e-12
 

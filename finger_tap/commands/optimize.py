@@ -12,20 +12,19 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from finger_tap.commands.common import add_params_argument, parameters_from, positive
+from finger_tap.commands.common import add_params_argument, positive, problem_from, writable_file
 from finger_tap.errors import InputError
-from finger_tap.model import Parameters, save_coefficients
+from finger_tap.model import Plant, save_coefficients
+from finger_tap.optim.task import Task
+
+HELP = "find the optimal excitations for one tapping frequency"
+DESCRIPTION = ("Minimize J = mu J1 + (1 - mu) J2 over the 30 Fourier coefficients (CMA-ES, then SQP from several "
+               "starts) and write the coefficient file (paper form) with the solve's metrics. With --free, over "
+               "excitations free in time (Hermite-Simpson collocation, IPOPT) and write an excitation table with the "
+               "solve's metrics.")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "optimize",
-        help="find the optimal excitations for one tapping frequency",
-        description="Minimize J = mu J1 + (1 - mu) J2 over the 30 Fourier coefficients (CMA-ES, then SQP from "
-                    "several starts) and write the coefficient file (paper form) with the solve's metrics. With "
-                    "--free, over excitations free in time (Hermite-Simpson collocation, IPOPT) and write an "
-                    "excitation table with the solve's metrics.",
-    )
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frequency", type=float, required=True, metavar="HZ", help="tapping frequency f_d, Hz")
     add_params_argument(p)
     p.add_argument("--amplitude", type=float, metavar="RAD", help="tapping amplitude A, rad (default: task.amplitude)")
@@ -38,53 +37,55 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="excitations free in time (direct collocation); writes an excitation table")
     p.add_argument("--periodic", action="store_true",
                    help="with --free: one steady cycle (all states equal at 0 and one period, start free)")
-    p.add_argument("--out", required=True, metavar="C.yaml", help="coefficient file (or, with --free, table) to write")
-    p.set_defaults(func=run)
+    p.add_argument("--out", required=True, metavar="C.yaml",
+                   help="coefficient file (or, with --free, excitation table) to write")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.periodic and not args.free:
-        raise InputError("--periodic needs --free (the Fourier solve is over three cycles from the fixed start)")
+        raise InputError("--periodic needs --free (the Fourier solve is over the task's cycles from its start)")
     if args.free and args.seed is not None:
         raise InputError("--seed applies to the Fourier solve's global search, not to --free")
-    params = parameters_from(args)
-    overrides = {"task.frequency": args.frequency}
+    plant, task = problem_from(args)
+    out = writable_file("--out", args.out)
+    changes = {"frequency": args.frequency}
     if args.amplitude is not None:
-        overrides["task.amplitude"] = args.amplitude
-    params = params.replace(**overrides)
+        changes["amplitude"] = args.amplitude
+    task = task.replace(**changes)
     scale = positive("--mass-scale", args.mass_scale)
     if scale != 1.0:
-        params = params.with_mass_scale(scale)
+        plant = plant.with_mass_scale(scale)
     seed = 0 if args.seed is None else args.seed
     if seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {seed}")
-    out = Path(args.out)
     if args.free:
-        return _free(params, args.periodic, args.quick, out)
+        return _free(plant, task, args.periodic, args.quick, out)
     from finger_tap.optim import SolveSettings, optimize
 
     settings = dataclasses.replace(SolveSettings.quick() if args.quick else SolveSettings(), seed=seed)
-    solution = optimize(params, settings=settings, progress=_progress)
+    solution = optimize(plant, task, settings=settings, progress=_progress)
     out.parent.mkdir(parents=True, exist_ok=True)
+    replaced = out.exists()
     metrics = solution.metrics()
     save_coefficients(out, solution.excitation, metrics)
     _print_metrics(metrics)
-    print(f"coefficients -> {out}")
+    print(f"coefficients -> {out}" + (" (replaced the existing file)" if replaced else ""))
     return 0
 
 
-def _free(params: Parameters, periodic: bool, quick: bool, out: Path) -> int:
+def _free(plant: Plant, task: Task, periodic: bool, quick: bool, out: Path) -> int:
     """The free-control solve (collocation), written as an excitation table."""
     from finger_tap.model.table_excitation import save_table
     from finger_tap.optim.free_control import MeshSettings, optimize_free
 
-    solution = optimize_free(params, periodic=periodic, settings=MeshSettings.quick() if quick else MeshSettings(),
-                             progress=_progress)
+    solution = optimize_free(plant, task, periodic=periodic,
+                             settings=MeshSettings.quick() if quick else MeshSettings(), progress=_progress)
     out.parent.mkdir(parents=True, exist_ok=True)
+    replaced = out.exists()
     metrics = solution.metrics()
     save_table(out, solution.excitation, metrics)
     _print_metrics(metrics)
-    print(f"excitation table -> {out}")
+    print(f"excitation table -> {out}" + (" (replaced the existing file)" if replaced else ""))
     return 0
 
 

@@ -53,8 +53,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from finger_tap.model import Plant
 from finger_tap.model import layout as L
 from finger_tap.optim import thelen_casadi as S
+from finger_tap.optim.task import Task
 
 #: J (1e-4 to 1e-2) is multiplied by this in the NLP, so IPOPT's absolute tolerances are relative to about J.
 OBJECTIVE_SCALE = 1e3
@@ -73,24 +75,22 @@ IPOPT_OPTIONS = {
 
 
 @dataclass(frozen=True)
-class TaskNumbers:
-    """The task as the transcription needs it."""
+class FreeProblem:
+    """The task as the free-control transcription poses it: one steady period, or the task's cycles
+    from its fixed start (:meth:`~finger_tap.optim.task.Task.start_state`)."""
 
-    frequency: float  #: Hz
-    amplitude: float  #: rad
-    cycles: int  #: periods of the transient problem
-    effort_weight: float  #: mu
-    periodic: bool  #: one steady period (True) or ``cycles`` periods from the fixed start
+    task: Task
+    periodic: bool  #: one steady period (True) or ``task.cycles`` periods from the fixed start
 
     @property
     def periods(self) -> int:
-        """Periods in the horizon: one (periodic) or ``cycles``."""
-        return 1 if self.periodic else self.cycles
+        """Periods in the horizon: one (periodic) or ``task.cycles``."""
+        return 1 if self.periodic else self.task.cycles
 
     @property
     def horizon(self) -> float:
         """T, s."""
-        return self.periods / self.frequency
+        return self.periods / self.task.frequency
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +119,7 @@ def excitation_of_rate(r: np.ndarray, a: np.ndarray, t_act: float, t_deact: floa
     return a + np.where(r > 0.0, r * t_act * a_hat, r * t_deact / a_hat)
 
 
-def _scales(p: np.ndarray, task: TaskNumbers) -> tuple[np.ndarray, np.ndarray]:
+def _scales(p: np.ndarray, task: Task) -> tuple[np.ndarray, np.ndarray]:
     """(offset, unit) of the six states: x = offset + unit * z."""
     eps0 = p[L.EPS0]
     offset = np.array([0.0, 0.0, 0.0, 0.0, p[L.FLEXOR + L.L_OPT], p[L.EXTENSOR + L.L_OPT]])
@@ -133,16 +133,17 @@ def _scales(p: np.ndarray, task: TaskNumbers) -> tuple[np.ndarray, np.ndarray]:
 class Transcription:
     """The Hermite-Simpson NLP of one task on one uniform mesh of N intervals, with its IPOPT solver."""
 
-    def __init__(self, p: np.ndarray, task: TaskNumbers, intervals: int):
-        self.p = np.asarray(p, dtype=float)
-        self.task = task
+    def __init__(self, plant: Plant, problem: FreeProblem, intervals: int):
+        self.plant = plant
+        self.problem = problem
         self.intervals = intervals
+        task = problem.task
         n = self.points = 2 * intervals + 1
-        T = task.horizon
+        T = problem.horizon
         h = T / intervals
         self.t = np.linspace(0.0, T, n)
-        pv = [float(v) for v in self.p]  # plain floats: constants folded into the graph
-        offset, unit = self.offset, self.unit = _scales(self.p, task)
+        pv = [float(v) for v in plant.packed]  # plain floats: constants folded into the graph
+        offset, unit = self.offset, self.unit = _scales(plant.packed, task)
         self.rate_unit = 1.0 / pv[L.T_ACT]
 
         Z = ca.MX.sym("z", 6, n)  # scaled states
@@ -158,7 +159,7 @@ class Transcription:
             ca.vec(Zk1 - Zk - h / 6.0 * (Fk + 4.0 * Fm + Fk1)),
             ca.vec(Zm - 0.5 * (Zk + Zk1) - h / 8.0 * (Fk - Fk1)),
         ]
-        if task.periodic:
+        if problem.periodic:
             equalities += [Z[:, -1] - Z[:, 0], R[:, -1] - R[:, 0]]
         else:
             x0 = X[:, 0]
@@ -181,7 +182,7 @@ class Transcription:
         self.lbg = np.zeros(g.numel())
         self.ubg = np.concatenate([np.zeros(n_eq), np.full(g.numel() - n_eq, np.inf)])
 
-        theta_d = task.amplitude * np.sin(2.0 * math.pi * task.frequency * self.t)
+        theta_d = task.desired_angle(self.t)
         weights = np.zeros(n)  # Simpson's rule over [0, T], divided by T
         weights[0:-1:2] += 1.0
         weights[2::2] += 1.0
@@ -189,8 +190,7 @@ class Transcription:
         weights *= h / 6.0 / T
         J1 = ca.mtimes(X[2, :] ** 2 + X[3, :] ** 2, ca.DM(weights))
         J2 = ca.mtimes(((X[0, :] - ca.DM(theta_d).T) / task.amplitude) ** 2, ca.DM(weights))
-        mu = task.effort_weight
-        J = mu * J1 + (1.0 - mu) * J2
+        J = task.cost(J1, J2)
 
         a_min = pv[L.A_MIN]
         lbz = np.full((6, n), -np.inf)
@@ -200,9 +200,9 @@ class Transcription:
             l_opt = pv[base + L.L_OPT]
             lbz[row] = (FIBER_BAND[0] * l_opt - offset[row]) / unit[row]
             ubz[row] = (FIBER_BAND[1] * l_opt - offset[row]) / unit[row]
-        if not task.periodic:
-            lbz[0, 0] = ubz[0, 0] = 0.0
-            lbz[1, 0] = ubz[1, 0] = 1.0  # omega(0) = 2 pi f A, in units of 2 pi f A
+        if not problem.periodic:  # theta(0) = theta_d(0), omega(0) = theta_d'(0)
+            lbz[0, 0] = ubz[0, 0] = float(task.desired_angle(0.0)) / unit[0]
+            lbz[1, 0] = ubz[1, 0] = float(task.desired_velocity(0.0)) / unit[1]
         self.lbw = np.concatenate([lbz.ravel(order="F"), np.full(2 * (intervals + 1), -np.inf)])
         self.ubw = np.concatenate([ubz.ravel(order="F"), np.full(2 * (intervals + 1), np.inf)])
 
@@ -227,7 +227,7 @@ class Transcription:
         x = self.offset + self.unit * w[: 6 * n].reshape(n, 6)
         r = self.rate_unit * np.asarray(self.rates(w)).T
         J, J1, J2 = (float(v) for v in self.costs(w))
-        p = self.p
+        p = self.plant.packed
         u = excitation_of_rate(r, x[:, 2:4], p[L.T_ACT], p[L.T_DEACT])
         return MeshSolution(
             intervals=self.intervals, t=self.t, x=x, r=r, u=u, J=J, J1=J1, J2=J2,
@@ -235,12 +235,13 @@ class Transcription:
         )
 
 
-def implied_excitation(solution: MeshSolution, p: np.ndarray, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+def implied_excitation(solution: MeshSolution, plant: Plant, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
     """Times (m,) and excitations (m, 2) of the solution's control, ``per_interval`` samples per interval.
 
     In each interval r is linear and a its exact integral, a quadratic; the excitation
     that makes the model follow them is u = a + tau(a, r) r (:func:`excitation_of_rate`).
     """
+    p = plant.packed
     s = np.arange(per_interval) / per_interval
     nodes = solution.t[::2]
     h = nodes[1] - nodes[0]

@@ -13,8 +13,8 @@ of the simulator's step). The result is finger_tap's own fixed-step simulator's 
 at its configured step: the replayed J is the result; the collocation's J and the
 largest |theta| difference between the two trajectories say how far to trust it.
 
-Transient problem: the replay is :func:`~finger_tap.model.simulate` from the MODEL.md
-start over the task's cycles. Periodic problem: one period from the orbit's own start
+Transient problem: the replay is :meth:`~finger_tap.optim.task.Task.simulate` from the
+task's start over its cycles. Periodic problem: one period from the orbit's own start
 state (the orbit is only neutrally stable: replayed from the standard start, a(0) = u(0)
 and static fibres, the finger does not reach it).
 """
@@ -29,12 +29,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from finger_tap.model import Parameters, Trajectory, simulate
+from finger_tap.model import Plant, State, Trajectory, static_start
 from finger_tap.model import layout as L
-from finger_tap.model.muscle import musculotendon_length, static_fiber_length
 from finger_tap.model.table_excitation import TableExcitation
-from finger_tap.optim.collocation import MeshSolution, TaskNumbers, Transcription, implied_excitation
+from finger_tap.optim.collocation import FreeProblem, MeshSolution, Transcription, implied_excitation
 from finger_tap.optim.guess import feedforward_guess
+from finger_tap.optim.task import Task
 
 #: Samples of the feed-forward initial guess per period.
 GUESS_SAMPLES = 400
@@ -68,6 +68,7 @@ class MeshSettings:
 class FreeSolution:
     """The replayed free-control optimum of one task and how it was found."""
 
+    problem: FreeProblem  #: the task and its horizon
     excitation: TableExcitation  #: the table the simulator replayed
     mesh: MeshSolution  #: the last mesh's collocation solution
     replay: Trajectory = field(repr=False)  #: the simulator's run of ``excitation``
@@ -76,11 +77,16 @@ class FreeSolution:
     theta_difference_fine: float  #: rad, the same for the replay at 1/FINE_STEP_DIVISOR of the step
     solve_seconds: float  #: wall time of the whole solve (all meshes, replay), s
 
+    @property
+    def cost(self) -> float:
+        """The replayed J = mu J1 + (1 - mu) J2 (the result; ``mesh.J`` is the collocation's)."""
+        return float(self.problem.task.cost(self.replay.effort, self.replay.tracking))
+
     def metrics(self) -> dict:
         """Plain numbers and strings for YAML/JSON (the table file's ``metrics``)."""
         last = self.mesh
         doc = {
-            "J": float(self.replay.cost), "J1": float(self.replay.effort), "J2": float(self.replay.tracking),
+            "J": self.cost, "J1": float(self.replay.effort), "J2": float(self.replay.tracking),
             "J_collocation": float(last.J), "max_theta_difference": float(self.theta_difference),
             "max_theta_difference_fine_step": float(self.theta_difference_fine),
             "ipopt_status": last.status, "iterations": [m.iterations for m in self.meshes],
@@ -93,38 +99,32 @@ class FreeSolution:
         return doc
 
 
-def task_numbers(params: Parameters, periodic: bool) -> TaskNumbers:
-    """The task of ``params`` as the transcription reads it (the one place it reads ``params.task``)."""
-    task = params.task
-    return TaskNumbers(task.frequency, task.amplitude, task.cycles, task.effort_weight, periodic)
+def fine_step(plant: Plant) -> Plant:
+    """The same plant with the simulator's step divided by :data:`FINE_STEP_DIVISOR` (the accuracy reference)."""
+    return plant.replace(**{"simulation.time_step": plant.simulation.time_step / FINE_STEP_DIVISOR})
 
 
-def fine_step(params: Parameters) -> Parameters:
-    """The same model with the simulator's step divided by :data:`FINE_STEP_DIVISOR` (the accuracy reference)."""
-    return params.replace(**{"simulation.time_step": params.simulation.time_step / FINE_STEP_DIVISOR})
-
-
-def optimize_free(params: Parameters, *, periodic: bool = False, settings: MeshSettings | None = None,
+def optimize_free(plant: Plant, task: Task, *, periodic: bool = False, settings: MeshSettings | None = None,
                   progress: Callable[[str], None] | None = None) -> FreeSolution:
-    """Free-control optimum of ``params.task`` (transient, or ``periodic``), replayed by the simulator."""
+    """Free-control optimum of ``task`` (over its cycles from its start, or one steady cycle if
+    ``periodic``), replayed by the simulator."""
     settings = settings or MeshSettings()
     start = time.perf_counter()
-    task = task_numbers(params, periodic)
-    p = params.packed()
+    problem = FreeProblem(task, periodic)
 
     def say(message: str) -> None:
         if progress is not None:
             progress(f"{task.frequency:g} Hz{' periodic' if periodic else ''}: {message}")
 
-    guess = _feedforward(params, task)
-    fine = fine_step(params)
+    guess = _feedforward(plant, problem)
+    fine = fine_step(plant)
     meshes: list[MeshSolution] = []
     per_period = settings.first
     while True:
-        solution = Transcription(p, task, per_period * task.periods).solve(*guess)
+        solution = Transcription(plant, problem, per_period * problem.periods).solve(*guess)
         meshes.append(solution)
-        excitation = _table(solution, p, task, settings.samples_per_interval)
-        difference_fine = theta_difference(replay_solution(fine, excitation, solution), solution)
+        excitation = _table(solution, plant, problem, settings.samples_per_interval)
+        difference_fine = theta_difference(replay_solution(fine, problem, excitation, solution), solution)
         change = abs(solution.J - meshes[-2].J) / solution.J if len(meshes) > 1 else math.inf
         say(f"{solution.intervals} intervals: J = {solution.J:.6g} ({change:.1e} from the last mesh), "
             f"{solution.status}, {solution.iterations} iterations, {solution.seconds:.1f} s; max |theta "
@@ -134,11 +134,11 @@ def optimize_free(params: Parameters, *, periodic: bool = False, settings: MeshS
             break
         guess = (solution.t, solution.x, solution.r)
         per_period *= 2
-    replay = replay_solution(params, excitation, solution)
-    result = FreeSolution(excitation=excitation, mesh=solution, replay=replay, meshes=tuple(meshes),
+    replay = replay_solution(plant, problem, excitation, solution)
+    result = FreeSolution(problem=problem, excitation=excitation, mesh=solution, replay=replay, meshes=tuple(meshes),
                           theta_difference=theta_difference(replay, solution),
                           theta_difference_fine=difference_fine, solve_seconds=time.perf_counter() - start)
-    say(f"replayed J = {result.replay.cost:.6g} (collocation {solution.J:.6g}), max |theta difference| = "
+    say(f"replayed J = {result.cost:.6g} (collocation {solution.J:.6g}), max |theta difference| = "
         f"{result.theta_difference:.2e} rad, {result.solve_seconds:.1f} s")
     return result
 
@@ -150,33 +150,29 @@ def theta_difference(replay: Trajectory, solution: MeshSolution) -> float:
     return float(np.abs(replay.theta - collocated(replay.t)).max())
 
 
-def _table(solution: MeshSolution, p: np.ndarray, task: TaskNumbers, per_interval: int) -> TableExcitation:
+def _table(solution: MeshSolution, plant: Plant, problem: FreeProblem, per_interval: int) -> TableExcitation:
     """The table excitation of a mesh solution (:func:`~finger_tap.optim.collocation.implied_excitation`)."""
-    t, u = implied_excitation(solution, p, per_interval)
+    t, u = implied_excitation(solution, plant, per_interval)
+    task = problem.task
     return TableExcitation(task.frequency, t, np.clip(u, 0.0, 1.0), task.amplitude, "quadratic",
-                           task.periodic).validated("free excitation")
+                           problem.periodic).validated("free excitation")
 
 
-def replay_solution(params: Parameters, excitation: TableExcitation, solution: MeshSolution) -> Trajectory:
-    """The simulator's run of a free excitation: the task's cycles from the MODEL.md start, or one
-    period from the orbit's start state (periodic)."""
-    if excitation.periodic:
-        return simulate(params, excitation, t_end=excitation.span, state0=solution.x[0])
-    return simulate(params, excitation)
+def replay_solution(plant: Plant, problem: FreeProblem, excitation: TableExcitation,
+                    solution: MeshSolution) -> Trajectory:
+    """The simulator's run of a free excitation, scored on the task: its cycles from the task's start, or
+    one period from the orbit's start state (periodic)."""
+    if problem.periodic:
+        return problem.task.simulate(plant, excitation, start=State(solution.x[0]), t_end=problem.horizon)
+    return problem.task.simulate(plant, excitation)
 
 
-def _feedforward(params: Parameters, task: TaskNumbers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _feedforward(plant: Plant, problem: FreeProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Initial guess (t, x, r): theta = theta_d, a = the feed-forward excitation (inverse dynamics,
     :func:`~finger_tap.optim.guess.feedforward_guess`), fibres in static equilibrium, r = 0."""
-    p = params.packed()
-    t = np.linspace(0.0, task.horizon, GUESS_SAMPLES * task.periods + 1)
-    w = 2.0 * math.pi * task.frequency
-    theta = task.amplitude * np.sin(w * t)
-    a = np.clip(feedforward_guess(params).evaluate(t), p[L.A_MIN], 1.0)
-    fibers = [
-        [static_fiber_length(a_m, musculotendon_length(q, p, base), p, base)
-         for a_m, q in zip(a[:, m], theta, strict=True)]
-        for m, base in enumerate((L.FLEXOR, L.EXTENSOR))
-    ]
-    x = np.column_stack([theta, w * task.amplitude * np.cos(w * t), a, *fibers])
+    task = problem.task
+    t = np.linspace(0.0, problem.horizon, GUESS_SAMPLES * problem.periods + 1)
+    a = np.clip(feedforward_guess(plant, task).evaluate(t), plant.packed[L.A_MIN], 1.0)
+    x = np.array([static_start(plant, q, w, a_k).array
+                  for q, w, a_k in zip(task.desired_angle(t), task.desired_velocity(t), a, strict=True)])
     return t, x, np.zeros((t.size, 2))
