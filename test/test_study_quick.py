@@ -25,6 +25,16 @@ def test_quick_study_end_to_end(tmp_path):
     two = doc["sweep"][0]
     assert two["rms_error_deg"] < 0.5 and two["mean_a_extensor"] > 3 * two["mean_a_flexor"]
     assert all(r["constraint_violation"] <= 1e-9 for g in ("sweep", "small_amplitude") for r in doc[g])
+    # the Fourier-against-free comparison: free optima at the sweep's frequencies, orders 5 and 9 at 6 Hz
+    part = doc["parametrization"]
+    assert [r["frequency"] for r in part["free"]] == [2.0, 4.0, 6.0, 7.0]
+    for fourier, free in zip(doc["sweep"], part["free"], strict=True):
+        assert free["ipopt_status"] == "Solve_Succeeded"
+        assert free["J"] <= 1.01 * fourier["J"]  # the free problem contains the Fourier one (coarse quick meshes)
+    orders = {len(r["coefficients"]["flexor"]): r["J"] for r in part["orders"]}
+    assert sorted(orders) == [11, 19] and orders[19] <= 1.001 * doc["sweep"][2]["J"]  # continued from order 7
+    assert [w["frequency"] for w in part["warm_starts"]] == [6.0]
     report = (tmp_path / "REPORT.md").read_text()
     assert "Maximum tapping frequency" in report and "mass_sensitivity.png" in report
-    assert len(list(tmp_path.glob("*.png"))) == 4 + 4  # Fig. 2 per frequency, Figs. 4-6, mass
+    assert "## Parametrization: Fourier series against free excitations" in report
+    assert len(list(tmp_path.glob("*.png"))) == 4 + 4 + 1  # Fig. 2 per frequency, Figs. 4-6, mass, parametrization

@@ -75,6 +75,7 @@ class FreeSolution:
     meshes: tuple[MeshSolution, ...] = field(repr=False)  #: every mesh solved, coarse to fine
     theta_difference: float  #: rad, max |theta_replay - theta_collocation| over the replay's samples
     theta_difference_fine: float  #: rad, the same for the replay at 1/FINE_STEP_DIVISOR of the step
+    mesh_converged: bool  #: the refinement test passed (False: it stopped at the finest mesh allowed)
     solve_seconds: float  #: wall time of the whole solve (all meshes, replay), s
 
     @property
@@ -89,7 +90,8 @@ class FreeSolution:
             "J": self.cost, "J1": float(self.replay.effort), "J2": float(self.replay.tracking),
             "J_collocation": float(last.J), "max_theta_difference": float(self.theta_difference),
             "max_theta_difference_fine_step": float(self.theta_difference_fine),
-            "ipopt_status": last.status, "iterations": [m.iterations for m in self.meshes],
+            "ipopt_status": last.status, "mesh_converged": self.mesh_converged,
+            "iterations": [m.iterations for m in self.meshes],
             "mesh": [m.intervals for m in self.meshes], "J_meshes": [float(m.J) for m in self.meshes],
             "scheme": "hermite-simpson", "periodic": self.excitation.periodic,
             "solve_seconds": float(self.solve_seconds),
@@ -137,7 +139,8 @@ def optimize_free(plant: Plant, task: Task, *, periodic: bool = False, settings:
     replay = replay_solution(plant, problem, excitation, solution)
     result = FreeSolution(problem=problem, excitation=excitation, mesh=solution, replay=replay, meshes=tuple(meshes),
                           theta_difference=theta_difference(replay, solution),
-                          theta_difference_fine=difference_fine, solve_seconds=time.perf_counter() - start)
+                          theta_difference_fine=difference_fine, mesh_converged=converged,
+                          solve_seconds=time.perf_counter() - start)
     say(f"replayed J = {result.cost:.6g} (collocation {solution.J:.6g}), max |theta difference| = "
         f"{result.theta_difference:.2e} rad, {result.solve_seconds:.1f} s")
     return result

@@ -17,12 +17,15 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation
+
+if TYPE_CHECKING:
+    from finger_tap.optim.parametrization_records import ParametrizationResults
 
 #: The case groups of the study, in the order study.json and the report list them.
 GROUPS = ("sweep", "mass_50", "small_amplitude", "specific_tension")
@@ -189,6 +192,8 @@ class StudyResults:
     cases: dict[str, list[CaseRecord]] = field(default_factory=lambda: {g: [] for g in GROUPS})
     frequency_response: list[ResponseSummary] = field(default_factory=list)
     max_tapping_frequency: dict[str, CriterionValue] = field(default_factory=dict)
+    #: The Fourier-against-free comparison (:mod:`finger_tap.optim.parametrization_study`), once run.
+    parametrization: ParametrizationResults | None = None
 
     def add(self, group: str, record: CaseRecord) -> None:
         """Add a finished case to its group, kept sorted by (frequency, specific tension)."""
@@ -206,6 +211,8 @@ class StudyResults:
             doc["frequency_response"] = {"operating_points": [p.to_json() for p in self.frequency_response]}
         if self.max_tapping_frequency:
             doc["max_tapping_frequency"] = {k: v.to_json() for k, v in self.max_tapping_frequency.items()}
+        if self.parametrization is not None:
+            doc["parametrization"] = self.parametrization.to_json()
         return doc
 
     @classmethod
@@ -223,10 +230,15 @@ class StudyResults:
         if not isinstance(points, list):
             raise StudyFileError(f"{source}: frequency_response.operating_points must be a list")
         criteria = _mapping(doc.get("max_tapping_frequency", {}), f"{source}: max_tapping_frequency")
+        from finger_tap.optim.parametrization_records import ParametrizationResults  # it imports this module
+
+        parametrization = doc.get("parametrization")
         return cls(dict(plan), cases,
                    [ResponseSummary.from_json(p, f"{source}: operating_points[{i}]") for i, p in enumerate(points)],
                    {k: CriterionValue.from_json(v, f"{source}: max_tapping_frequency.{k}")
-                    for k, v in criteria.items()})
+                    for k, v in criteria.items()},
+                   None if parametrization is None
+                   else ParametrizationResults.from_json(parametrization, f"{source}: parametrization"))
 
     @classmethod
     def read(cls, path: Path) -> StudyResults:

@@ -102,20 +102,25 @@ class Solution:
 
 
 def optimize(plant: Plant, task: Task, *, settings: SolveSettings | None = None, initial: Excitation | None = None,
-             progress: Callable[[str], None] | None = None, cancel: threading.Event | None = None) -> Solution:
+             feedforward: bool = True, progress: Callable[[str], None] | None = None,
+             cancel: threading.Event | None = None) -> Solution:
     """Optimal excitations for ``task``; raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
 
     ``initial`` (any frequency; its coefficients are reused as a shape over one period)
-    joins the candidates. ``progress`` receives one-line messages.
+    joins the candidates; with ``feedforward=False`` it is the only one (the feed-forward
+    guess is left out: what one start leads to, measured alone). ``progress`` receives
+    one-line messages.
     """
     check_reachable(plant, task)
     if initial is not None and initial.order != task.fourier_order:
         raise InputError(f"initial excitation has order {initial.order}, task.fourier_order is {task.fourier_order}")
+    if initial is None and not feedforward:
+        raise ValueError("feedforward=False needs an initial excitation")
     # SLSQP and the small dense algebra here are far slower with a multithreaded BLAS on a
     # busy 2-core machine (measured 28 ms vs 0.07 ms per SLSQP iteration); the simulator's
     # parallelism is numba's, unaffected.
     with threadpool_limits(limits=1, user_api="blas"):
-        return _Solve(plant, task, settings or SolveSettings(), progress, cancel).run(initial)
+        return _Solve(plant, task, settings or SolveSettings(), progress, cancel).run(initial, feedforward)
 
 
 def _distinct(ranked: list[tuple], n: int, chosen: list[np.ndarray]) -> list[np.ndarray]:
@@ -144,14 +149,15 @@ class _Solve:
         if self.progress is not None:
             self.progress(f"{self.task.frequency:g} Hz: {message}")
 
-    def run(self, initial: Excitation | None) -> Solution:
-        ranked = self.candidates(initial)
+    def run(self, initial: Excitation | None, feedforward: bool) -> Solution:
+        ranked = self.candidates(initial, feedforward)
         searches = self.local_stage(self.global_stage(ranked))
         return self.solution(searches)
 
-    def candidates(self, initial: Excitation | None) -> list[tuple[float, np.ndarray]]:
-        """(J, x) of the feed-forward guess and of the caller's initial excitation (repaired onto the bound)."""
-        pool = [feedforward_guess(self.objective.plant, self.task).linear.ravel()]
+    def candidates(self, initial: Excitation | None, feedforward: bool) -> list[tuple[float, np.ndarray]]:
+        """(J, x) of the feed-forward guess (if ``feedforward``) and of the caller's initial excitation
+        (repaired onto the bound)."""
+        pool = [feedforward_guess(self.objective.plant, self.task).linear.ravel()] if feedforward else []
         if initial is not None:
             pool.append(repair(initial.linear, self.task.fourier_order).ravel())
         costs = self.objective.costs(np.array(pool))
