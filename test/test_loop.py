@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.loop.playback import NS, Player
+from finger_tap.loop.playback import CLOCK_RESET_NS, NS, Player
 from finger_tap.loop.simulator_loop import FIRST_COMMAND_RETRY_NS, STALE_NS, SimulatorLoop
 from finger_tap.loop.stepper import Command, Stepper
 from finger_tap.model import default_plant, load_coefficients
@@ -85,15 +85,20 @@ def test_the_first_grid_is_announced_and_samples_hold_the_series_at_their_middle
     np.testing.assert_allclose(batch.theta_d, 0.31 * np.sin(2 * math.pi * 6 * phase), atol=1e-15)
 
 
-def test_a_stall_or_time_going_back_restarts_the_grid_with_an_announcement():
+def test_a_stall_restarts_the_grid_and_time_going_back_is_waited_out_unless_it_was_reset():
     player = Player(TASK, MS)
     player.play(SIX)
     player.due(10 * MS)
     batch = player.due(10 * MS + 2 * NS)  # more than MAX_CATCH_UP
     (entry,) = batch.announcements
     assert entry.grid_origin_ns == 10 * MS + 2 * NS and entry.first_sequence == 2 and batch.stamps.size == 1
-    (entry,) = player.due(5 * MS).announcements  # backwards
-    assert entry.grid_origin_ns == 5 * MS and entry.first_sequence == 3
+    last = batch.stamps[-1]
+    assert player.due(5 * MS, wall_ns=0) is None  # another /clock publisher, back in time: nothing published
+    assert player.due(last + 5 * MS, wall_ns=NS).stamps[0] == last + MS  # the right time again: no gap, no restart
+    assert "went backwards" in player.events[0]
+    assert player.due(7 * MS, wall_ns=10 * NS) is None
+    (entry,) = player.due(8 * MS, wall_ns=10 * NS + CLOCK_RESET_NS).announcements  # behind for 2 s: a reset
+    assert entry.grid_origin_ns == 8 * MS and "reset" in player.events[-1]
 
 
 @pytest.mark.parametrize("request_at_ms, boundary_ns", [(500, 501 * MS), (501, MS + round(4 * NS / 6)),
@@ -241,17 +246,37 @@ def test_lockstep_moves_the_clock_on_by_windows_as_commands_are_used():
 def test_paced_clock_waits_for_the_first_command_then_runs_and_holds_when_commands_stop():
     loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=1.0, publish_clock=True, window_ns=200 * MS)
     assert loop.on_tick(5 * NS, 0).clock_ns == MS  # frozen until commands come
-    out = loop.on_idle(5 * NS, ready=True)
-    out = loop.on_idle(5 * NS + FIRST_COMMAND_RETRY_NS + 1, ready=True)
-    assert out.clock_ns == 2 * MS and out.warnings  # the first samples were lost: time moves on by one period
+    loop.on_idle(5 * NS, ready=True)
+    out = loop.on_idle(5 * NS + 2 * FIRST_COMMAND_RETRY_NS, ready=True)
+    assert out.clock_ns == MS and not out.warnings  # the generator has nothing to play yet (waits for a solve)
     player = Player(TASK, MS)
     player.play(SIX)
+    batch = player.due(MS)
+    loop.on_schedule(_named(batch.announcements[0]))  # announced, but its first sample was lost
+    out = loop.on_idle(5 * NS + 3 * FIRST_COMMAND_RETRY_NS + 1, ready=True)
+    assert out.clock_ns == 2 * MS and out.warnings  # time moves on by one period: the generator sends more
     batch = player.due(2 * MS)
+    wall = 20 * NS
+    loop.on_commands([Command(GENERATOR, 2, tuple(batch.excitation[0]))], wall)
+    out = loop.on_tick(wall, 0)
+    assert out.samples == []  # the grid's second sample is no start: the motion waits for a period boundary
+    assert loop.stepper.counts["before_start"] == 1
+
+
+def test_paced_physics_follows_the_commands_up_to_the_clock_and_holds_when_they_stop():
+    loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=1.0, publish_clock=True, window_ns=200 * MS)
+    player = Player(TASK, MS)
+    player.play(SIX)
+    batch = player.due(MS)
     loop.on_schedule(_named(batch.announcements[0]))
     wall = 20 * NS
     loop.on_commands([Command(GENERATOR, 1, tuple(batch.excitation[0]))], wall)
     out = loop.on_tick(wall, 0)
-    assert [s.stamp_ns for s in out.samples] == [2 * MS, 3 * MS]
+    assert [s.stamp_ns for s in out.samples] == [MS, 2 * MS]  # the start, then the end of the first interval
+    batch = player.due(50 * MS)  # 49 more samples, but the clock has only moved 10 ms
+    loop.on_commands([Command(GENERATOR, 2 + k, tuple(u)) for k, u in enumerate(batch.excitation)], wall)
+    out = loop.on_tick(wall + 10 * MS, 0)
+    assert out.samples[-1].stamp_ns == out.clock_ns + MS == 12 * MS  # not beyond the clock
     out = loop.on_tick(wall + STALE_NS + 100 * MS, 0)  # no command since: hold the last one up to the clock
     assert loop.stepper.counts["held"] > 500 and out.samples[-1].stamp_ns <= out.clock_ns
 

@@ -33,7 +33,8 @@ import numpy as np
 import yaml
 
 from finger_tap.errors import InputError
-from finger_tap.model.excitation import Excitation, excitation_from_mapping, read_document
+from finger_tap.model.excitation import CoefficientError, Excitation, excitation_from_mapping
+from finger_tap.model.yaml_file import read_yaml
 
 COLUMNS = ("t", "u_flexor", "u_extensor")
 INTERPOLATIONS = ("linear", "quadratic")
@@ -191,7 +192,7 @@ def load_excitation(path: str | Path, order: int | None = None) -> Excitation | 
 
     ``order`` is the Fourier order a coefficient file must have (None: any).
     """
-    doc = read_document(path)
+    doc = read_yaml(path, "coefficient file", CoefficientError)  # as --coefficients names either file
     if is_table_document(doc):
         return table_from_mapping(doc, str(path))
     return excitation_from_mapping(doc, order, str(path))
