@@ -24,14 +24,14 @@ IMPORTS = {
     "matplotlib": ("matplotlib", "python3-matplotlib"), "numba": ("numba", "python3-numba"),
     "mcap_ros2": ("mcap-ros2-support", "mcap-ros2-support"), "mcap": ("mcap", "python3-mcap-pip"),
     "cma": ("cma", "python3-cma-pip"), "rerun": ("rerun-sdk", "python3-rerun-sdk-pip"),
-    "threadpoolctl": ("threadpoolctl", "python3-threadpoolctl-pip"),
+    "threadpoolctl": ("threadpoolctl", "python3-threadpoolctl-pip"), "casadi": ("casadi", "casadi-pip"),
 }
 #: ROS packages imported (their rosdep key is the package name).
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "rosgraph_msgs", "std_srvs",
                 "builtin_interfaces", "ament_index_python", "launch", "launch_ros"}
 #: Keys of ros/rosdistro rosdep/python.yaml used here (checked at rosdistro HEAD, 2026-12-16).
 ROSDISTRO_KEYS = {"python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-numba",
-                  "mcap-ros2-support", "python3-pytest", "python3-rosbags-pip"}
+                  "mcap-ros2-support", "casadi-pip", "python3-pytest", "python3-rosbags-pip"}
 
 
 def third_party_imports() -> set[str]:
