@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from finger_tap.commands.common import add_params_argument, positive, problem_from, writable_file
@@ -64,13 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = dataclasses.replace(SolveSettings.quick() if args.quick else SolveSettings(), seed=seed)
     solution = optimize(plant, task, settings=settings, progress=_progress)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    replaced = out.exists()
-    metrics = solution.metrics()
-    save_coefficients(out, solution.excitation, metrics)
-    _print_metrics(metrics)
-    print(f"coefficients -> {out}" + (" (replaced the existing file)" if replaced else ""))
-    return 0
+    return _write(out, "coefficients", save_coefficients, solution.excitation, solution.metrics())
 
 
 def _free(plant: Plant, task: Task, periodic: bool, quick: bool, out: Path) -> int:
@@ -80,12 +75,16 @@ def _free(plant: Plant, task: Task, periodic: bool, quick: bool, out: Path) -> i
 
     solution = optimize_free(plant, task, periodic=periodic,
                              settings=MeshSettings.quick() if quick else MeshSettings(), progress=_progress)
+    return _write(out, "excitation table", save_table, solution.excitation, solution.metrics())
+
+
+def _write(out: Path, what: str, save: Callable, excitation: object, metrics: dict) -> int:
+    """Write the solution with ``save``, print its metrics and where it went."""
     out.parent.mkdir(parents=True, exist_ok=True)
     replaced = out.exists()
-    metrics = solution.metrics()
-    save_table(out, solution.excitation, metrics)
+    save(out, excitation, metrics)
     _print_metrics(metrics)
-    print(f"excitation table -> {out}" + (" (replaced the existing file)" if replaced else ""))
+    print(f"{what} -> {out}" + (" (replaced the existing file)" if replaced else ""))
     return 0
 
 

@@ -22,7 +22,7 @@ from numba import njit
 
 from finger_tap.contract import MUSCLES
 from finger_tap.errors import InputError
-from finger_tap.model.yaml_file import read_yaml
+from finger_tap.model.yaml_file import finite_number, is_number, read_yaml
 
 #: Samples per period used to check 0 <= u <= 1 "anywhere on the period".
 CHECK_SAMPLES = 4096
@@ -151,12 +151,13 @@ def excitation_from_mapping(doc: Any, order: int | None = None, source: str = "c
     for key in ("frequency", "flexor", "extensor"):
         if key not in doc:
             raise CoefficientError(f"{source}: missing key '{key}'")
-    frequency = _number(doc["frequency"], "frequency", source)
-    amplitude = _number(doc["amplitude"], "amplitude", source) if doc.get("amplitude") is not None else None
+    frequency = finite_number(doc["frequency"], f"{source}: 'frequency'", CoefficientError)
+    amplitude = (finite_number(doc["amplitude"], f"{source}: 'amplitude'", CoefficientError)
+                 if doc.get("amplitude") is not None else None)
     arrays = {}
     for name in MUSCLES:
         values = doc[name]
-        if not isinstance(values, list) or not all(_is_number(v) for v in values):
+        if not isinstance(values, list) or not all(is_number(v) for v in values):
             raise CoefficientError(f"{source}: '{name}' must be a list of numbers, got {values!r}")
         arrays[name] = np.asarray(values, dtype=float)
     return Excitation(frequency, arrays["flexor"], arrays["extensor"], amplitude).validated(order, source)
@@ -181,13 +182,3 @@ def save_coefficients(path: str | Path, excitation: Excitation, metrics: Mapping
         "# u(t) = A0/2 + sum_n A_n cos(2 pi n frequency t + B_n)\n"
         + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
     )
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(v: Any, key: str, source: str) -> float:
-    if not _is_number(v) or not math.isfinite(v):
-        raise CoefficientError(f"{source}: '{key}' must be a finite number, got {v!r}")
-    return float(v)

@@ -34,7 +34,7 @@ import yaml
 
 from finger_tap.errors import InputError
 from finger_tap.model.excitation import CoefficientError, Excitation, excitation_from_mapping
-from finger_tap.model.yaml_file import read_yaml
+from finger_tap.model.yaml_file import finite_number, is_number, read_yaml
 
 COLUMNS = ("t", "u_flexor", "u_extensor")
 INTERPOLATIONS = ("linear", "quadratic")
@@ -139,7 +139,7 @@ def table_from_mapping(doc: Any, source: str = "table") -> TableExcitation:
         raise TableError(f"{source}: 'columns' must be {list(COLUMNS)}, got {doc['columns']!r}")
     rows = doc["table"]
     if not (isinstance(rows, list) and all(
-            isinstance(row, list) and len(row) == 3 and all(_is_number(v) for v in row) for row in rows)):
+            isinstance(row, list) and len(row) == 3 and all(is_number(v) for v in row) for row in rows)):
         raise TableError(f"{source}: 'table' must be a list of rows [t, u_flexor, u_extensor] of numbers")
     periodic = doc.get("periodic", False)
     if not isinstance(periodic, bool):
@@ -153,8 +153,8 @@ def table_from_mapping(doc: Any, source: str = "table") -> TableExcitation:
     data = np.asarray(rows, dtype=float).reshape(-1, 3)
     amplitude = doc.get("amplitude")
     return TableExcitation(
-        frequency=_number(doc["frequency"], "frequency", source), t=data[:, 0], u=data[:, 1:],
-        amplitude=None if amplitude is None else _number(amplitude, "amplitude", source),
+        frequency=finite_number(doc["frequency"], f"{source}: 'frequency'", TableError), t=data[:, 0], u=data[:, 1:],
+        amplitude=None if amplitude is None else finite_number(amplitude, f"{source}: 'amplitude'", TableError),
         interpolation=interpolation, periodic=periodic,
     ).validated(source)
 
@@ -175,16 +175,6 @@ def save_table(path: str | Path, excitation: TableExcitation, metrics: Mapping[s
         f"# finger_tap excitation table: rows [t (s), u_flexor, u_extensor], interpolated {how}, "
         "clipped to [0, 1]\n" + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100)
     )
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(v: Any, key: str, source: str) -> float:
-    if not _is_number(v) or not math.isfinite(v):
-        raise TableError(f"{source}: '{key}' must be a finite number, got {v!r}")
-    return float(v)
 
 
 def load_excitation(path: str | Path, order: int | None = None) -> Excitation | TableExcitation:

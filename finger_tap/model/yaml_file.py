@@ -6,6 +6,7 @@ where PyYAML's YAML 1.1 rules would read ``1.0e12`` (no exponent sign) as a stri
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -47,3 +48,15 @@ def read_yaml(path: str | Path, what: str, error: type[InputError] = InputError)
         raise error(f"{path}: malformed YAML: {str(exc).splitlines()[0]}") from None
     except OSError as exc:
         raise error(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def is_number(value: Any) -> bool:
+    """Whether a value read from a file is a number (an int or a float, not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def finite_number(value: Any, where: str, error: type[InputError] = InputError) -> float:
+    """``value`` as a float, or ``error`` saying that ``where`` must be a finite number."""
+    if not is_number(value) or not math.isfinite(value):
+        raise error(f"{where} must be a finite number, got {value!r}")
+    return float(value)

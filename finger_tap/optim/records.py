@@ -23,6 +23,7 @@ import numpy as np
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation
+from finger_tap.model.yaml_file import finite_number
 
 if TYPE_CHECKING:
     from finger_tap.optim.parametrization_records import ParametrizationResults
@@ -36,9 +37,7 @@ class StudyFileError(InputError):
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise StudyFileError(f"{where} must be a finite number, got {value!r}")
-    return float(value)
+    return finite_number(value, where, StudyFileError)
 
 
 def _optional_number(value: Any, where: str) -> float | None:
