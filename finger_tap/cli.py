@@ -16,7 +16,7 @@ from finger_tap import __version__
 from finger_tap.errors import InputError
 
 #: Subcommands, in the order ``--help`` lists them.
-COMMANDS = ("simulate", "replay", "optimize", "study", "bringup")
+COMMANDS = ("simulate", "replay", "optimize", "study", "population", "bringup")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,7 +18,6 @@ Pipeline (MODEL.md section 7; details in docs/OPTIMIZATION.md):
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -26,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import get_num_threads
 from threadpoolctl import threadpool_limits
 
 from finger_tap.errors import InputError
@@ -214,9 +214,10 @@ class _Solve:
         searches = [LocalSearch(self.objective, x, constraints, check, iterations=s.sqp_iterations,
                                 rounds=s.sqp_rounds, tolerance=s.tolerance, polish=s.polish_rounds, index=k)
                     for k, x in enumerate(starts)]
-        # the starts are independent between two races: their rounds run on both cores (the compiled passes
-        # and SLSQP release the GIL), and each start's path is the same as run one after another
-        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        # the starts are independent between two races: their rounds run on as many cores as numba may use
+        # (the compiled passes and SLSQP release the GIL; NUMBA_NUM_THREADS=1 makes a solve single-core, as a
+        # population worker runs it), and each start's path is the same as run one after another
+        with ThreadPoolExecutor(max_workers=get_num_threads()) as pool:
             while not all(search.done for search in searches):
                 running = [(k, search) for k, search in enumerate(searches) if not search.done]
                 for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):

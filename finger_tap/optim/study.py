@@ -157,7 +157,7 @@ def _neighbours(results: StudyResults, case: Case) -> list[CaseRecord]:
     return [r for r in results.cases["sweep"] if math.isclose(r.frequency, case.frequency)]
 
 
-def _continuation(plant: Plant, task: Task, records: list[CaseRecord]) -> Excitation | None:
+def continuation(plant: Plant, task: Task, records: list[CaseRecord]) -> Excitation | None:
     """The neighbour whose waveform (same coefficients, this task's frequency) has the lowest J here."""
     if not records:
         return None
@@ -176,7 +176,7 @@ def solve_case(plant: Plant, task: Task, case: Case, results: StudyResults, sett
     if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION:
         return dataclasses.replace(results.at("sweep", case.frequency), specific_tension=REFERENCE_TENSION)
     plant, task = case.problem(plant, task)
-    initial = _continuation(plant, task, _neighbours(results, case))
+    initial = continuation(plant, task, _neighbours(results, case))
     solution = optimize(plant, task, settings=settings, initial=initial)
     return case_record(plant, task, solution, mass_scale=case.mass_scale, specific_tension=case.specific_tension)
 

@@ -1,0 +1,82 @@
+"""Running the subjects on Dask distributed: one task per subject, each result on disk as it arrives.
+
+By default a LocalCluster on this machine, one single-threaded worker process per core, its
+scheduler on 127.0.0.1 and no dashboard; with ``scheduler`` the same code runs against an existing
+cluster (``tcp://host:8786``, e.g. dask-jobqueue's SLURMCluster, README). Every worker is made ready
+by :class:`~finger_tap.population.worker.WarmUp` before its first task. Results stream back in
+completion order and each is written at once (:func:`~finger_tap.population.table.write_part`).
+A worker process that dies mid-task is restarted by its nanny and the scheduler reruns the task
+elsewhere; a result that arrives for a subject already on disk is dropped, so none is missing or
+duplicated.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+from finger_tap.errors import InputError
+from finger_tap.population.subject import Problem, Subject, SubjectRecord, evaluate
+from finger_tap.population.table import write_part
+from finger_tap.population.worker import WarmUp
+
+
+def default_workers() -> int:
+    """One worker per core this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
+    """A connected ``distributed.Client``: to ``scheduler``, or to a new LocalCluster of ``workers`` processes.
+
+    Either way every worker runs :class:`WarmUp` (also those that join later or are restarted).
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        cluster = None
+    else:
+        count = workers if workers is not None else default_workers()
+        if count < 1:
+            raise InputError(f"--workers must be at least 1, got {count}")
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        client.register_plugin(WarmUp())
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_subjects(client, problem: Problem, subjects: Sequence[Subject], out: Path, tag: str,
+                 on_record: Callable[[SubjectRecord], None]) -> None:
+    """Evaluate ``subjects`` on the cluster, writing each finished one to ``out`` and passing it to ``on_record``.
+
+    ``tag`` makes the task keys unique to this run's design. On KeyboardInterrupt the tasks left are
+    cancelled and the interrupt goes on; what is written stays.
+    """
+    from distributed import as_completed
+
+    names = list(problem.space.names)
+    [shared] = client.scatter([problem], broadcast=True, hash=False)
+    futures = client.map(evaluate, subjects, problem=shared, key=[f"finger-tap-{tag}-{s.index}" for s in subjects])
+    try:
+        for future in as_completed(futures):
+            record = future.result()
+            future.release()
+            if write_part(out, record, names):
+                on_record(record)
+    except BaseException:
+        client.cancel(futures)
+        raise
