@@ -33,6 +33,10 @@
   <exec_depend>python3-cma-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
   <exec_depend>python3-threadpoolctl-pip</exec_depend>
+  <exec_depend>python3-salib-pip</exec_depend>
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>

@@ -24,7 +24,9 @@ IMPORTS = {
     "matplotlib": ("matplotlib", "python3-matplotlib"), "numba": ("numba", "python3-numba"),
     "mcap_ros2": ("mcap-ros2-support", "mcap-ros2-support"), "mcap": ("mcap", "python3-mcap-pip"),
     "cma": ("cma", "python3-cma-pip"), "rerun": ("rerun-sdk", "python3-rerun-sdk-pip"),
-    "threadpoolctl": ("threadpoolctl", "python3-threadpoolctl-pip"),
+    "threadpoolctl": ("threadpoolctl", "python3-threadpoolctl-pip"), "SALib": ("salib", "python3-salib-pip"),
+    "dask": ("dask", "python3-dask-pip"), "distributed": ("distributed", "python3-distributed-pip"),
+    "pyarrow": ("pyarrow", "python3-pyarrow-pip"),
 }
 #: ROS packages imported (their rosdep key is the package name).
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "rosgraph_msgs", "std_srvs",
