@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.population.search import SearchSettings
     from finger_tap.population.space import load_space
     from finger_tap.population.subject import Problem
+    from finger_tap.population.worker import state as worker_state
 
     out = writable_folder("--out", args.out)
     plant, task = problem_from(args)
@@ -80,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             with dask_client(args.workers, args.scheduler) as client:
                 extra["workers"] = len(client.scheduler_info()["workers"])
                 run_subjects(client, problem, todo, out, sample.digest()[:12], report)
+                extra["worker_states"] = sorted(client.run(worker_state).values(), key=lambda w: w["pid"])
         except KeyboardInterrupt:
             print(f"\ninterrupted: {progress.done} of {len(everyone)} subjects are in {out}; rerun with --resume "
                   "to finish", file=sys.stderr)

@@ -3,8 +3,8 @@
 The criterion is the study's headline (:func:`finger_tap.optim.criteria.saturated`): the highest
 frequency before the first muscle saturates. A probe solves the optimal control problem at one
 frequency and reports the largest excitation of either muscle. Bracketing steps from ``start``:
-upward by ``step`` while no probe saturates (jumping ahead by whole steps when the two highest
-unsaturated probes, extended linearly, put max u = SATURATION further away), downward by
+upward by ``step`` while no probe saturates (jumping ahead to the last whole step before the
+frequency where the line through the two highest unsaturated probes reaches max u = SATURATION), downward by
 doubling steps while every probe saturates. Bisection then halves the bracket until it is at
 most ``tolerance`` wide: with ``step`` = ``tolerance`` x 2^k that is k solves. The result is the
 bracket's lower end (a frequency solved and found unsaturated) and its upper end (solved and
@@ -69,22 +69,27 @@ def _crossing(probes: list[Probe], below: float) -> float | None:
     return b.frequency + (SATURATION - b.max_u) / slope if slope > 0 else None
 
 
+def _rounded(frequency: float) -> float:
+    """To the micro-hertz, so that stepped and halved frequencies read as written (6.3, not 6.300000000000001)."""
+    return round(frequency, 6)
+
+
 def _next(probes: list[Probe], low: Probe | None, high: Probe | None, s: SearchSettings) -> float | None:
     """The next frequency to solve, or None when the search is done."""
     if low is not None and high is not None:
         width = high.frequency - low.frequency
-        return None if width <= s.tolerance * (1 + 1e-9) else low.frequency + width / 2
+        return None if width <= s.tolerance * (1 + 1e-9) else _rounded(low.frequency + width / 2)
     if high is None:  # nothing saturated yet: step up
         if low.frequency >= s.highest:
             return None
-        target = low.frequency + s.step
+        steps = 1
         ahead = _crossing(probes, low.frequency)
-        if ahead is not None and ahead > target:
-            target = low.frequency + s.step * math.ceil((ahead - low.frequency) / s.step)
-        return min(target, s.highest)
+        if ahead is not None:  # to the last whole step before the predicted crossing: the next one brackets it
+            steps = max(1, math.floor((ahead - low.frequency) / s.step))
+        return min(_rounded(low.frequency + steps * s.step), s.highest)
     if high.frequency <= s.lowest:  # everything saturated so far: step down, doubling
         return None
-    return max(high.frequency - s.step * 2 ** (len(probes) - 1), s.lowest)
+    return max(_rounded(high.frequency - s.step * 2 ** (len(probes) - 1)), s.lowest)
 
 
 def locate(probe: Callable[[float], Probe], settings: SearchSettings) -> Limit:

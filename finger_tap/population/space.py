@@ -88,12 +88,15 @@ class ParameterSpace:
         Raises :class:`~finger_tap.model.ParameterError` when the result is a plant the model refuses.
         """
         flat = base.as_dict()
-        changed = {key: flat[key] * values[p.name] / p.reference for p in self.parameters for key in p.scales}
+        # a parameter at its reference changes nothing (so the paper's subject is the base plant bit for bit)
+        changed = {key: flat[key] * (values[p.name] / p.reference) for p in self.parameters for key in p.scales
+                   if values[p.name] != p.reference}
         if self.musculotendon_path == "follows":
             for muscle in ("flexor", "extensor"):
-                fibre = changed.get(f"{muscle}.optimal_fiber_length", flat[f"{muscle}.optimal_fiber_length"])
-                slack = changed.get(f"{muscle}.tendon_slack_length", flat[f"{muscle}.tendon_slack_length"])
-                changed[f"{muscle}.musculotendon_length_at_zero"] = fibre + slack
+                fibre, slack = f"{muscle}.optimal_fiber_length", f"{muscle}.tendon_slack_length"
+                if fibre in changed or slack in changed:
+                    changed[f"{muscle}.musculotendon_length_at_zero"] = (changed.get(fibre, flat[fibre])
+                                                                        + changed.get(slack, flat[slack]))
         return base.replace(**changed)
 
     def describe(self) -> dict[str, Any]:
