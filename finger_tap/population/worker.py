@@ -15,6 +15,7 @@ import asyncio
 import os
 import sys
 import time
+from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -53,11 +54,13 @@ def loaded_kernels() -> int:
 
 
 def state() -> dict[str, float | int]:
-    """This worker's warm-up: seconds, kernels loaded after it and now, numba's thread count, process id."""
+    """This worker's warm-up: seconds, kernels loaded after it and now, numba's thread count, process, package."""
     import numba
 
+    import finger_tap
+
     return {**_STATE, "kernels_now": loaded_kernels(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
-            "pid": os.getpid()}
+            "pid": os.getpid(), "package": str(Path(finger_tap.__file__).resolve())}
 
 
 class WarmUp(WorkerPlugin):

@@ -1,0 +1,156 @@
+"""`finger-tap population --quick` on a 2-worker LocalCluster, as a user runs it: the table read back by pyarrow,
+a worker killed mid-run, Ctrl-C and --resume, and the same seed giving the same table each time."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pyarrow.parquet as pq
+import pytest
+from SALib.sample import latin
+
+import finger_tap
+from finger_tap.population.space import space_from_mapping
+from finger_tap.population.subject import SubjectRecord
+
+pytestmark = pytest.mark.slow
+
+SPACE = """\
+parameters:
+  specific_tension:
+    unit: N/cm^2
+    range: [45, 60]
+    reference: 50
+    scales: [flexor.max_isometric_force, extensor.max_isometric_force]
+    source: test
+  finger_mass_and_inertia:
+    range: [0.9, 1.1]
+    scales: [finger.mass, finger.inertia]
+    source: test
+"""
+SAMPLES = 2  # LHS subjects, plus the paper's: 3 tasks (after the first, both workers are mid-task)
+TASKS = SAMPLES + 1
+TIMEOUT = 600
+
+
+def _command(space: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "finger_tap.cli", "population", "--quick", "--method", "lhs", "--samples",
+            str(SAMPLES), "--seed", "0", "--workers", "2", "--space", str(space), "--out", str(out), *extra]
+
+
+def _start(space: Path, out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(_command(space, out, *extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_parts(proc: subprocess.Popen, out: Path, count: int) -> None:
+    deadline = time.monotonic() + TIMEOUT
+    while len(list((out / "subjects").glob("*.parquet"))) < count:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no subject finished in time"
+        time.sleep(0.2)
+
+
+def _comparable(path: Path) -> list[dict]:
+    """The table without the columns that vary with the machine (wall times, worker names)."""
+    return pq.read_table(path).drop_columns(list(SubjectRecord.TIMING)).to_pylist()
+
+
+@pytest.fixture(scope="module")
+def space(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("space") / "space.yaml"
+    path.write_text(SPACE)
+    return path
+
+
+@pytest.fixture(scope="module")
+def baseline(space, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("baseline")
+    res = subprocess.run(_command(space, out), capture_output=True, text=True, timeout=TIMEOUT)
+    assert res.returncode == 0, res.stderr
+    assert "left" in res.stderr and f"{TASKS}/{TASKS} subjects" in res.stderr
+    return out
+
+
+def test_two_workers_write_the_whole_table_and_summary(baseline):
+    table = pq.read_table(baseline / "subjects.parquet")
+    assert table.column("subject").to_pylist() == [-1, *range(SAMPLES)]
+    assert table.column("role").to_pylist() == ["paper"] + ["sample"] * SAMPLES
+    problem = space_from_mapping(__import__("yaml").safe_load(SPACE), "t").salib_problem()
+    expected = latin.sample(problem, SAMPLES, seed=0)
+    for i, name in enumerate(problem["names"]):
+        assert table.column(name).to_pylist()[1:] == expected[:, i].tolist()
+    for row in table.to_pylist():
+        assert row["error"] is None and row["censored"] is None
+        assert row["f_max"] < row["f_saturated"] <= row["f_max"] + 0.25 + 1e-9
+        assert row["solves"] == len(row["probe_frequencies"]) == len(row["probe_max_u"]) >= 2
+        assert row["f_max"] in row["probe_frequencies"] and row["max_u_extensor"] < 0.995
+    summary = json.loads((baseline / "summary.json").read_text())
+    assert summary["distribution"]["n"] == SAMPLES and summary["subjects"] == SAMPLES
+    assert summary["paper_subject"]["f_max"] == table.column("f_max")[0].as_py()
+    assert set(summary["spearman"]) == set(problem["names"])
+    assert summary["workers"] == 2 and len(summary["worker_states"]) == 2
+    for worker in summary["worker_states"]:  # the warm-up loaded every kernel; the tasks loaded none
+        assert Path(worker["package"]) == Path(finger_tap.__file__).resolve()  # the workers run this checkout
+        assert worker["numba_threads"] == 1 and worker["warm_up_seconds"] > 0
+        assert worker["kernels_now"] == worker["kernels_after_warm_up"] > 0
+    for name in ("population_fmax_histogram.png", "population_fmax_vs_parameters.png", "population_sensitivity.png"):
+        assert (baseline / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (baseline / "POPULATION.md").read_text()
+    assert "## Which properties set the limit" in report and "## Where the paper's subject sits" in report
+
+
+def test_a_worker_killed_mid_run_loses_and_duplicates_no_subject(space, baseline, tmp_path):
+    proc = _start(space, tmp_path)
+    try:
+        _wait_for_parts(proc, tmp_path, 1)  # both workers are now mid-task (4 tasks, 2 workers)
+        workers = [c for c in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(c.cmdline())]
+        assert len(workers) == 2
+        victim = workers[0]
+        victim.send_signal(signal.SIGKILL)
+        victim.wait(10)
+        assert not victim.is_running()
+        _, stderr = proc.communicate(timeout=TIMEOUT)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr
+    table = pq.read_table(tmp_path / "subjects.parquet")
+    assert sorted(table.column("subject").to_pylist()) == [-1, *range(SAMPLES)]
+    assert len(list((tmp_path / "subjects").glob("*.parquet"))) == TASKS
+    states = json.loads((tmp_path / "summary.json").read_text())["worker_states"]
+    assert victim.pid not in [w["pid"] for w in states]  # its nanny started another process, warmed up again
+    assert _comparable(tmp_path / "subjects.parquet") == _comparable(baseline / "subjects.parquet")
+
+
+def test_interrupt_keeps_finished_subjects_and_resume_skips_them(space, baseline, tmp_path):
+    proc = _start(space, tmp_path)
+    try:
+        _wait_for_parts(proc, tmp_path, 1)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "--resume" in stderr and "Traceback" not in stderr
+    parts = sorted((tmp_path / "subjects").glob("*.parquet"))
+    assert 1 <= len(parts) < TASKS
+    written = {p.name: p.stat().st_mtime_ns for p in parts}
+
+    again = subprocess.run(_command(space, tmp_path), capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "--resume" in again.stderr and len(again.stderr.strip().splitlines()) == 1
+
+    resumed = subprocess.run(_command(space, tmp_path, "--resume"), capture_output=True, text=True, timeout=TIMEOUT)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{len(parts)} of {TASKS} already done" in resumed.stdout
+    assert {p.name: p.stat().st_mtime_ns for p in parts} == written  # finished subjects were not run again
+    assert _comparable(tmp_path / "subjects.parquet") == _comparable(baseline / "subjects.parquet")
+
+    other = tmp_path / "other.yaml"
+    other.write_text(SPACE.replace("[45, 60]", "[45, 61]"))
+    changed = subprocess.run(_command(other, tmp_path, "--resume"), capture_output=True, text=True, timeout=60)
+    assert changed.returncode == 2 and "another plan" in changed.stderr and "space" in changed.stderr
