@@ -97,6 +97,11 @@ CASES = [
     (["study", "--report-only", "--out", "{files}/empty"], "no such file"),
     (["study", "--report-only", "--out", "{files}/corrupt"], "not valid JSON"),
     (["study", "--out", "{files}/corrupt", "--quick"], "not valid JSON"),
+    # population (checked before any worker starts)
+    (["population", "--out", "{files}/a_file/p"], "is a file, not a folder"),
+    (["population", "--workers", "0", "--out", "{files}/p"], "--workers must be at least 1"),
+    (["population", "--space", "{files}/binary.yaml", "--out", "{files}/p"], "not a text file"),
+    (["population", "--method", "sobol", "--samples", "6", "--out", "{files}/p"], "power of 2"),
     # bringup (checked before any process starts)
     (["bringup", "--publish-rate", "300"], "--publish-rate must divide --rate (1000 Hz)"),
     (["bringup", "--real-time-factor", "1e6"], "--real-time-factor must be in [0, 1000]"),

@@ -43,6 +43,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from finger_tap.errors import InputError
     from finger_tap.optim import SolveSettings
     from finger_tap.population import outputs
     from finger_tap.population.plan import open_run, plan_document, subjects
@@ -55,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.population.worker import state as worker_state
 
     out = writable_folder("--out", args.out)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
     plant, task = problem_from(args)
     space = load_space(args.space, plant)
     sample = design(space, args.method, args.samples or DEFAULT_SAMPLES[args.method], args.seed)

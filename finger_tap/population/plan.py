@@ -50,7 +50,7 @@ def open_run(out: Path, plan: dict[str, Any], resume: bool) -> set[int]:
         if not isinstance(stored, dict):
             raise InputError(f"{path}: not a population run file; choose another --out")
         done = finished_subjects(out)
-        if not resume:
+        if not resume and done:
             total = stored.get("subjects")
             of = f" of {total + 1}" if isinstance(total, int) else ""
             raise InputError(f"{out} already holds a population run ({len(done)}{of} subjects done, the paper's "

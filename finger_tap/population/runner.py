@@ -44,11 +44,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         cluster = None
     else:
-        count = workers if workers is not None else default_workers()
-        if count < 1:
-            raise InputError(f"--workers must be at least 1, got {count}")
-        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         client.register_plugin(WarmUp())
