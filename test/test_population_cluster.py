@@ -94,8 +94,9 @@ def test_two_workers_write_the_whole_table_and_summary(baseline):
     assert summary["distribution"]["n"] == SAMPLES and summary["subjects"] == SAMPLES
     assert summary["paper_subject"]["f_max"] == table.column("f_max")[0].as_py()
     assert set(summary["spearman"]) == set(problem["names"])
-    assert summary["workers"] == 2 and len(summary["worker_states"]) == 2
-    for worker in summary["worker_states"]:  # the warm-up loaded every kernel; the tasks loaded none
+    [session] = summary["sessions"]
+    assert session["workers"] == 2 and session["subjects"] == TASKS and len(session["worker_states"]) == 2
+    for worker in session["worker_states"]:  # the warm-up loaded every kernel; the tasks loaded none
         assert Path(worker["package"]) == Path(finger_tap.__file__).resolve()  # the workers run this checkout
         assert worker["numba_threads"] == 1 and worker["warm_up_seconds"] > 0
         assert worker["kernels_now"] == worker["kernels_after_warm_up"] > 0
@@ -122,7 +123,7 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_no_subject(space, baseline
     table = pq.read_table(tmp_path / "subjects.parquet")
     assert sorted(table.column("subject").to_pylist()) == [-1, *range(SAMPLES)]
     assert len(list((tmp_path / "subjects").glob("*.parquet"))) == TASKS
-    states = json.loads((tmp_path / "summary.json").read_text())["worker_states"]
+    states = json.loads((tmp_path / "summary.json").read_text())["sessions"][-1]["worker_states"]
     assert victim.pid not in [w["pid"] for w in states]  # its nanny started another process, warmed up again
     assert _comparable(tmp_path / "subjects.parquet") == _comparable(baseline / "subjects.parquet")
 

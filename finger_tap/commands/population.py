@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -70,8 +71,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.method}: {sample.subjects} subjects over {len(space.parameters)} parameters, plus the paper's"
           + (f"; resuming {out}: {len(everyone) - len(todo)} of {len(everyone)} already done" if done else ""),
           flush=True)
-    tic = time.perf_counter()
-    extra: dict = {}
     if todo:
         progress = Progress(len(everyone), len(everyone) - len(todo))
 
@@ -80,18 +79,21 @@ def run(args: argparse.Namespace) -> int:
                 if record.error is None else f"refused: {record.error}"
             progress.advance(f"subject {record.subject}: {found} ({record.solves} solves, {record.wall_seconds:.0f} s)")
 
+        tic, load = time.perf_counter(), os.getloadavg()[0]
         try:
             with dask_client(args.workers, args.scheduler) as client:
-                extra["workers"] = len(client.scheduler_info()["workers"])
+                workers = len(client.scheduler_info()["workers"])
                 run_subjects(client, problem, todo, out, sample.digest()[:12], report)
-                extra["worker_states"] = sorted(client.run(worker_state).values(), key=lambda w: w["pid"])
+                states = sorted(client.run(worker_state).values(), key=lambda w: w["pid"])
         except KeyboardInterrupt:
             print(f"\ninterrupted: {progress.done} of {len(everyone)} subjects are in {out}; rerun with --resume "
                   "to finish", file=sys.stderr)
             raise
-        extra["wall_seconds_this_session"] = time.perf_counter() - tic
-        print(f"{len(todo)} subjects in {duration(extra['wall_seconds_this_session'])}", flush=True)
-    summary = outputs.finish(out, space, sample, plan, extra)
+        seconds = time.perf_counter() - tic
+        outputs.add_session(out, {"subjects": len(todo), "seconds": seconds, "workers": workers,
+                                  "load": [load, os.getloadavg()[0]], "worker_states": states})
+        print(f"{len(todo)} subjects in {duration(seconds)}", flush=True)
+    summary = outputs.finish(out, space, sample, plan)
     d = summary["distribution"]
     if d.get("n"):
         print(f"f_max: median {d['median']:.2f} Hz, 5-95 % {d['p5']:.2f}-{d['p95']:.2f} Hz; most influential: "

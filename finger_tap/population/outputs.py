@@ -16,17 +16,30 @@ from finger_tap.population.space import ParameterSpace
 from finger_tap.population.table import read_parts, write_table
 
 SUMMARY = "summary.json"
+SESSIONS = "sessions.jsonl"
 REPORT = "POPULATION.md"
 
 
-def finish(out: Path, space: ParameterSpace, design: Design, run: dict[str, Any], extra: dict[str, Any]) -> dict:
-    """Every output from the parts on disk; ``extra`` (the run's timing and workers) joins summary.json."""
+def add_session(out: Path, session: dict[str, Any]) -> None:
+    """Append one session's timing, load average (start, end) and workers' warm-up to sessions.jsonl."""
+    with (out / SESSIONS).open("a") as f:
+        f.write(json.dumps(session) + "\n")
+
+
+def sessions(out: Path) -> list[dict[str, Any]]:
+    """Every session that ran subjects in ``out``, in order."""
+    path = out / SESSIONS
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+def finish(out: Path, space: ParameterSpace, design: Design, run: dict[str, Any]) -> dict:
+    """Every output from the parts on disk; summary.json also lists the sessions that ran them."""
     table = read_parts(out, space.names)
     write_table(out, table)
     lowest, highest = run["search"]["lowest"], run["search"]["highest"]
     summary = summarize(space, design, table, lowest, highest)
     doc = {"run": {k: run[k] for k in ("method", "samples", "seed", "subjects", "quick", "sample_sha256")},
-           **extra, **summary}
+           "sessions": sessions(out), **summary}
     tmp = out / f".{SUMMARY}.tmp"
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
     os.replace(tmp, out / SUMMARY)
