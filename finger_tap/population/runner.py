@@ -66,8 +66,9 @@ def run_subjects(client, problem: Problem, subjects: Sequence[Subject], out: Pat
     from distributed import as_completed
 
     names = list(problem.space.names)
-    [shared] = client.scatter([problem], broadcast=True, hash=False)
-    futures = client.map(evaluate, subjects, problem=shared, key=[f"finger-tap-{tag}-{s.index}" for s in subjects])
+    # the problem (a few kB) travels in every task rather than scattered once: a scattered copy would be lost
+    # with the last worker holding it, and with it every task left
+    futures = client.map(evaluate, subjects, problem=problem, key=[f"finger-tap-{tag}-{s.index}" for s in subjects])
     try:
         for future in as_completed(futures):
             record = future.result()
