@@ -55,20 +55,19 @@ def _subjects(problem: Problem, n: int) -> list[Subject]:
     return design_subjects(problem, design(problem.space, "lhs", n, seed=0))[1:]  # the sample, not the paper's
 
 
-def _loop(problem: Problem, subjects: list[Subject]) -> list[float]:
-    """Each subject's wall time, evaluated one after another in this (spawned, single-core) process."""
+def _loop(problem: Problem, subjects: list[Subject]) -> list[tuple[float, float]]:
+    """Each subject's (wall, CPU) seconds, evaluated one after another in this (spawned, single-core) process."""
     from finger_tap.population.worker import warm_up
 
     warm_up()
     seconds = []
     for subject in subjects:
-        tic = time.perf_counter()
-        evaluate(subject, problem)
-        seconds.append(time.perf_counter() - tic)
+        record = evaluate(subject, problem)
+        seconds.append((record.wall_seconds, record.cpu_seconds))
     return seconds
 
 
-def loop_seconds(problem: Problem, subjects: list[Subject]) -> list[float]:
+def loop_seconds(problem: Problem, subjects: list[Subject]) -> list[tuple[float, float]]:
     """:func:`_loop` in a fresh process with one numba thread (the environment is read at its numba import)."""
     previous = os.environ.get("NUMBA_NUM_THREADS")
     os.environ["NUMBA_NUM_THREADS"] = "1"
@@ -104,9 +103,11 @@ def throughput() -> None:
     quick = _problem(quick=True)
     subjects = _subjects(quick, QUICK_SUBJECTS)
     load = _load()
-    loop = loop_seconds(quick, subjects)
+    timed = loop_seconds(quick, subjects)
+    loop = [wall for wall, _ in timed]
     print(f"quick: median {statistics.median(loop):.1f} s per subject on one core (min {min(loop):.1f}, max "
-          f"{max(loop):.1f}; {len(loop)} subjects, in-process loop); load {load} -> {_load()}", flush=True)
+          f"{max(loop):.1f}; CPU {statistics.median(c for _, c in timed):.1f} s; {len(loop)} subjects, in-process "
+          f"loop); load {load} -> {_load()}", flush=True)
     load = _load()
     one = dask_seconds(quick, subjects, 1)
     print(f"Dask, 1 worker: {one:.1f} s for {len(subjects)} subjects vs the loop's {sum(loop):.1f} s: overhead "
@@ -118,11 +119,12 @@ def throughput() -> None:
     full = _problem(quick=False)
     load = _load()
     seconds = loop_seconds(full, _subjects(full, FULL_SUBJECTS))
-    print(f"full: median {statistics.median(seconds):.1f} s per subject on one core "
-          f"({', '.join(f'{s:.1f}' for s in seconds)}); load {load} -> {_load()}", flush=True)
+    print(f"full: median {statistics.median(w for w, _ in seconds):.1f} s per subject on one core, CPU "
+          f"{statistics.median(c for _, c in seconds):.1f} s ({', '.join(f'{w:.1f}/{c:.1f}' for w, c in seconds)} "
+          f"wall/CPU); load {load} -> {_load()}", flush=True)
     MEASURED.parent.mkdir(parents=True, exist_ok=True)
     MEASURED.write_text(json.dumps({"overhead_per_task_s": (one - sum(loop)) / len(subjects),
-                                    "quick_loop_s": loop, "dask_1_s": one, "dask_2_s": two, "full_loop_s": seconds}))
+                                    "quick_loop_s": timed, "dask_1_s": one, "dask_2_s": two, "full_loop_s": seconds}))
 
 
 def morris90(out: Path = MORRIS_OUT) -> None:
@@ -139,7 +141,11 @@ def morris90(out: Path = MORRIS_OUT) -> None:
         print(f"Morris 8 x 10 (91 subjects), full mode: a session of {s['workers']} workers ran {s['subjects']} "
               f"subjects in {s['seconds'] / 60:.1f} min [target <= 45 min for all 91]; load {s['load'][0]:.1f} -> "
               f"{s['load'][1]:.1f}", flush=True)
-    durations = pq.read_table(out / "subjects.parquet").column("wall_seconds").to_pylist()
+    table = pq.read_table(out / "subjects.parquet")
+    # a dedicated core takes the task's CPU time; this machine's wall times also hold its other users' share
+    basis = "cpu_seconds" if "cpu_seconds" in table.column_names else "wall_seconds"
+    durations = table.column(basis).to_pylist()
+    print(f"task durations: {basis} of the {len(durations)} tasks, median {statistics.median(durations):.1f} s")
     warm = max((w["warm_up_seconds"] for s in summary["sessions"] for w in s["worker_states"]), default=0.0)
     # per task: Dask at one worker against the plain loop (throughput(), make bench); none if not measured
     overhead = max(0.0, json.loads(MEASURED.read_text())["overhead_per_task_s"]) if MEASURED.exists() else 0.0

@@ -73,11 +73,12 @@ class SubjectRecord:
     simulations: int = 0
     solve_seconds: float = 0.0  #: s, the solves' own wall time
     wall_seconds: float = 0.0  #: s, the whole task on its worker
+    cpu_seconds: float = 0.0  #: s, CPU time of the worker process over the task (what a dedicated core would take)
     worker: str = ""  #: which worker ran it
     error: str | None = None  #: why the subject has no result (a plant or task the model refuses)
 
     #: Fields that vary from run to run (machine and load), not with the seed.
-    TIMING = ("solve_seconds", "wall_seconds", "worker")
+    TIMING = ("solve_seconds", "wall_seconds", "cpu_seconds", "worker")
 
 
 def _worker_name() -> str:
@@ -117,7 +118,7 @@ class _Solver:
         return Probe(frequency, record.max_u)
 
 
-def _record(subject: Subject, limit: Limit, solver: _Solver, wall: float) -> SubjectRecord:
+def _record(subject: Subject, limit: Limit, solver: _Solver, wall: float, cpu: float) -> SubjectRecord:
     solved = [solver.records[f] for f in sorted(solver.records)]
     at = solver.records.get(limit.f_max) if limit.f_max is not None else None
     tracking = criteria.tracking(solved)
@@ -137,7 +138,8 @@ def _record(subject: Subject, limit: Limit, solver: _Solver, wall: float) -> Sub
         max_u_extensor=measure("max_u_extensor"),
         probe_frequencies=tuple(p.frequency for p in limit.probes), probe_max_u=tuple(p.max_u for p in limit.probes),
         solves=len(limit.probes), simulations=solver.simulations,
-        solve_seconds=sum(r.solve_seconds for r in solved), wall_seconds=wall, worker=_worker_name())
+        solve_seconds=sum(r.solve_seconds for r in solved), wall_seconds=wall, cpu_seconds=cpu,
+        worker=_worker_name())
 
 
 def failed_record(subject: Subject, error: str, wall: float = 0.0) -> SubjectRecord:
@@ -151,14 +153,14 @@ def failed_record(subject: Subject, error: str, wall: float = 0.0) -> SubjectRec
 
 def evaluate(subject: Subject, problem: Problem) -> SubjectRecord:
     """The subject's maximum tapping frequency and what was measured on the way (one Dask task)."""
-    tic = time.perf_counter()
+    tic, cpu = time.perf_counter(), time.process_time()
     try:
         plant = problem.space.plant_for(problem.base, subject.values)
         solver = _Solver(plant, problem)
         limit = locate(solver.probe, problem.search)
     except InputError as exc:  # the plant, task or a simulation the model refuses: a result, not a crash
         return failed_record(subject, str(exc), time.perf_counter() - tic)
-    return _record(subject, limit, solver, time.perf_counter() - tic)
+    return _record(subject, limit, solver, time.perf_counter() - tic, time.process_time() - cpu)
 
 
 def describe(problem: Problem) -> dict[str, Any]:
