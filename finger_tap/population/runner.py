@@ -44,8 +44,10 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         cluster = None
     else:
+        # no dashboard; the scheduler's own HTTP endpoints (health, metrics) on a free port of 127.0.0.1, not 8787
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                               host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = Client(cluster)
     try:
         client.register_plugin(WarmUp())
