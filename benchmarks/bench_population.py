@@ -81,12 +81,14 @@ def loop_seconds(problem: Problem, subjects: list[Subject]) -> list[tuple[float,
             os.environ["NUMBA_NUM_THREADS"] = previous
 
 
-def dask_seconds(problem: Problem, subjects: list[Subject], workers: int) -> float:
-    """Wall time from submitting ``subjects`` to the last result, on a warm LocalCluster of ``workers``."""
+def dask_seconds(problem: Problem, subjects: list[Subject], workers: int) -> tuple[float, float]:
+    """Wall time from submitting ``subjects`` to the last result on a warm LocalCluster of ``workers``, and the CPU
+    time spent: the tasks' own (on the workers) plus this process's (client, scheduler and nannies)."""
+    records = []
     with tempfile.TemporaryDirectory() as out, dask_client(workers) as client:
-        tic = time.perf_counter()
-        run_subjects(client, problem, subjects, Path(out), f"bench{workers}", lambda record: None)
-        return time.perf_counter() - tic
+        tic, cpu = time.perf_counter(), time.process_time()
+        run_subjects(client, problem, subjects, Path(out), f"bench{workers}", records.append)
+        return time.perf_counter() - tic, time.process_time() - cpu + sum(r.cpu_seconds for r in records)
 
 
 def makespan(durations: list[float], workers: int, overhead: float, warm_up: float) -> float:
@@ -109,11 +111,13 @@ def throughput() -> None:
           f"{max(loop):.1f}; CPU {statistics.median(c for _, c in timed):.1f} s; {len(loop)} subjects, in-process "
           f"loop); load {load} -> {_load()}", flush=True)
     load = _load()
-    one = dask_seconds(quick, subjects, 1)
+    one, one_cpu = dask_seconds(quick, subjects, 1)
+    loop_cpu = sum(c for _, c in timed)
     print(f"Dask, 1 worker: {one:.1f} s for {len(subjects)} subjects vs the loop's {sum(loop):.1f} s: overhead "
-          f"{100 * (one / sum(loop) - 1):+.1f} % [target <= 5 %]; load {load} -> {_load()}", flush=True)
+          f"{100 * (one / sum(loop) - 1):+.1f} % [target <= 5 %]; CPU {one_cpu:.1f} s vs the loop's {loop_cpu:.1f} s "
+          f"({100 * (one_cpu / loop_cpu - 1):+.1f} %); load {load} -> {_load()}", flush=True)
     load = _load()
-    two = dask_seconds(quick, subjects, 2)
+    two, _ = dask_seconds(quick, subjects, 2)
     print(f"Dask, 2 workers: {two:.1f} s: throughput {one / two:.2f}x that of 1 worker [target >= 1.7x]; "
           f"load {load} -> {_load()}", flush=True)
     full = _problem(quick=False)

@@ -77,9 +77,17 @@ def finished_subjects(out: Path) -> set[int]:
 def read_parts(out: Path, parameters: Sequence[str]) -> pa.Table:
     """Every part on disk, in one table sorted by subject."""
     paths = sorted((out / PARTS).glob("subject-*.parquet"))
-    tables = [pq.read_table(p, schema=schema(parameters)) for p in paths]
+    tables = [_conformed(pq.read_table(p), schema(parameters)) for p in paths]
     table = pa.concat_tables(tables) if tables else schema(parameters).empty_table()
     return table.sort_by("subject")
+
+
+def _conformed(table: pa.Table, target: pa.Schema) -> pa.Table:
+    """A part in the columns of ``target``: a column it lacks (written before that column existed, e.g.
+    cpu_seconds, by a run now resumed) is null."""
+    columns = [table.column(f.name).cast(f.type) if f.name in table.column_names else pa.nulls(len(table), f.type)
+               for f in target]
+    return pa.Table.from_arrays(columns, schema=target)
 
 
 def write_table(out: Path, table: pa.Table) -> Path:
