@@ -1,4 +1,4 @@
-"""``finger-tap simulate``: one forward simulation of a coefficient file, written as CSV.
+"""``finger-tap simulate``: one forward simulation of a coefficient file or an excitation table, written as CSV.
 
 A long run is simulated and written in segments (:func:`finger_tap.model.simulation.simulate_segments`),
 so its memory does not grow with its duration; a CSV that would not fit on the disk is refused up
@@ -15,12 +15,14 @@ import time
 
 from finger_tap.commands.common import add_params_argument, finite, positive, problem_from, writable_file
 from finger_tap.errors import InputError
-from finger_tap.model import load_coefficients, static_start
+from finger_tap.model import static_start
 from finger_tap.model.simulation import SEGMENT_STEPS, TimeGrid, join, simulate_segments
+from finger_tap.model.table_excitation import TIME_TOLERANCE, TableExcitation, load_excitation
 
-HELP = "simulate the finger driven by a coefficient file"
-DESCRIPTION = ("Forward-simulate the finger driven by Fourier excitations and write the trajectory as CSV (SI units). "
-               "The task frequency (and amplitude, if given) come from the coefficient file.")
+HELP = "simulate the finger driven by a coefficient file or an excitation table"
+DESCRIPTION = ("Forward-simulate the finger driven by Fourier excitations (a coefficient file) or by an excitation "
+               "table (finger-tap optimize --free; told apart by content) and write the trajectory as CSV (SI units). "
+               "The task frequency (and amplitude, if given) come from the file.")
 #: Bytes per CSV row, about (14 numbers of 10 significant digits).
 ROW_BYTES = 240
 #: Samples a Rerun file of one run may hold (about 100 MB of views); more needs a coarser --dt-out.
@@ -33,7 +35,8 @@ OMEGA0_RANGE = (-100.0, 100.0)
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--coefficients", required=True, metavar="C.yaml", help="coefficient file (paper form)")
+    p.add_argument("--coefficients", required=True, metavar="C.yaml",
+                   help="coefficient file (paper form) or excitation table")
     add_params_argument(p)
     p.add_argument("--t-end", type=float, metavar="S", help="simulated time, s (default: task.cycles / frequency)")
     p.add_argument("--theta0", type=float, metavar="RAD",
@@ -53,7 +56,7 @@ def _in_range(flag: str, value: float | None, bounds: tuple[float, float], unit:
 
 def run(args: argparse.Namespace) -> int:
     plant, task = problem_from(args)
-    excitation = load_coefficients(args.coefficients, task.fourier_order)
+    excitation = load_excitation(args.coefficients, task.fourier_order)
     task = task.matching(excitation)
     out = writable_file("--out", args.out)
     rrd = writable_file("--rrd", args.rrd) if args.rrd else None
@@ -61,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
     dt_out = positive("--dt-out", args.dt_out)
     if dt_out is not None and dt_out > t_end:
         raise InputError(f"--dt-out must not exceed the simulated time {t_end:g} s")
+    if isinstance(excitation, TableExcitation) and not excitation.periodic \
+            and t_end > excitation.span * (1.0 + TIME_TOLERANCE):
+        raise InputError(f"--t-end must not exceed the excitation table's {excitation.span:g} s "
+                         f"(got {t_end:g} s; the default is task.cycles / frequency)")
     theta0 = _in_range("--theta0", args.theta0, THETA0_RANGE, "rad")
     omega0 = _in_range("--omega0", args.omega0, OMEGA0_RANGE, "rad/s")
     grid = TimeGrid.make(t_end, plant.simulation.time_step, dt_out)
