@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from mcap import stream_reader as mcap_stream
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Schema, Statistics
@@ -255,17 +256,14 @@ def _parse(record_type: Any, body: bytes | memoryview) -> Any:
     return record_type.read(ReadDataStream(io.BytesIO(bytes(body))))
 
 
-def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
+def _decompress(compression: str, data: bytes | memoryview | mmap.mmap, size: int) -> bytes:
+    """A chunk's records, uncompressed with the libraries ``mcap`` itself reads with (its dependencies)."""
     if compression == "":
         return bytes(data)
     if compression == "zstd":
-        import zstandard
-
-        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+        return mcap_stream.zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
     if compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(bytes(data))
+        return mcap_stream.lz4.decompress(bytes(data))
     raise ValueError(f"unknown compression {compression!r}")
 
 

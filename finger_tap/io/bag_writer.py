@@ -76,14 +76,13 @@ class _NoRoomError(Exception):
 
 
 def _compressor(kind: str) -> Any:
+    """The compression function of a chunk: the libraries ``mcap`` itself compresses with (its dependencies)."""
+    from mcap import writer as mcap_writer
+
     if kind == "zstd":
-        import zstandard
-
-        return zstandard.ZstdCompressor().compress
+        return mcap_writer.zstandard.ZstdCompressor().compress
     if kind == "lz4":
-        import lz4.frame
-
-        return lz4.frame.compress
+        return mcap_writer.lz4.frame.compress
     return None
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import importlib.util
 import os
 import shutil
 import signal
@@ -32,14 +33,11 @@ GRACE = 5.0
 
 def rerun_binary() -> str:
     """The Rerun viewer binary of the installed rerun-sdk (else a ``rerun`` on PATH)."""
-    try:
-        import rerun_cli
-
-        binary = Path(rerun_cli.__file__).with_name("rerun")
+    spec = importlib.util.find_spec("rerun_cli")  # rerun-sdk's package of the binary (its wrapper's own lookup)
+    if spec is not None and spec.origin:
+        binary = Path(spec.origin).with_name("rerun")
         if binary.is_file() and os.access(binary, os.X_OK):
             return str(binary)
-    except ImportError:
-        pass
     local = Path(sys.executable).with_name("rerun")
     found = str(local) if local.exists() else shutil.which("rerun")
     if found is None:
