@@ -106,3 +106,19 @@ def test_a_bad_parameter_is_one_error_line_and_status_2(override, message):
     res = _node("--params-file", PARAMS, "-p", override)
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stderr and message in res.stderr, res.stderr
+
+
+def test_a_node_starts_with_no_ros_arguments_at_all():
+    """``ros2 run finger_tap simulator`` with nothing after it: the defaults, no error (then SIGINT)."""
+    proc = subprocess.Popen([sys.executable, "-m", "finger_tap.nodes", "simulator"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=ros_environment(unique_domain_id(9102)),
+                            start_new_session=True)
+    try:
+        for line in proc.stdout:
+            if "real_time_factor 1" in line:  # up: its parameters declared, its publishers made
+                break
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()

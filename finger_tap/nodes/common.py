@@ -82,7 +82,8 @@ def check_ros_arguments(args: list[str]) -> None:
     from finger_tap.model.parameter_file import read_parameter_file
 
     ros = args[args.index("--ros-args") + 1:] if "--ros-args" in args else []
-    for flag, value in zip(ros, [*ros[1:], None], strict=True):
+    for k, flag in enumerate(ros):
+        value = ros[k + 1] if k + 1 < len(ros) else None
         if flag == "--params-file":
             if value is None:
                 raise InputError("--params-file needs a file")
