@@ -5,8 +5,12 @@ implementations integrate activation and fibre length under the same excitation,
 the same initial fibre length, and must agree to integration accuracy.
 """
 
+import importlib.util
+import json
 import math
-import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,67 +19,47 @@ from finger_tap.model import default_plant
 from finger_tap.model import layout as L
 from finger_tap.model.muscle import activation_rate, contraction, static_fiber_length
 
-_ENVIRONMENT = dict(os.environ)
-osim = pytest.importorskip("opensim")
-# `import opensim` overwrites LD_LIBRARY_PATH (and PATH) in os.environ, which would take the ROS
-# libraries away from every process the rest of the test session starts: put them back.
-os.environ.clear()
-os.environ.update(_ENVIRONMENT)
-osim.Logger.removeFileSink()  # no opensim.log in the working directory
-osim.Logger.setLevelString("Warn")
+if importlib.util.find_spec("opensim") is None:
+    pytest.skip("opensim is not installed", allow_module_level=True)
 
 P = default_plant()
+REFERENCE = Path(__file__).parent / "fixtures" / "opensim_reference.py"
 
 
-def _opensim_muscle(base: int, path, excitation, a0: float, prescribed: bool = True):
-    """Model with one Thelen2003Muscle along a slider; returns (model, muscle, state)."""
+def _opensim(base: int, kind: str, path, excitation, a0: float) -> dict:
+    """OpenSim's answer, computed in a child process (Moco's libcasadi and the casadi wheel clash)."""
     m_params = P.flexor if base == L.FLEXOR else P.extensor
     s = P.muscle
-    model = osim.Model()
-    model.setGravity(osim.Vec3(0, 0, 0))
-    body = osim.Body("block", 1.0, osim.Vec3(0), osim.Inertia(1, 1, 1))
-    model.addBody(body)
-    joint = osim.SliderJoint("slider", model.getGround(), body)
-    model.addJoint(joint)
-    muscle = osim.Thelen2003Muscle("m", m_params.max_isometric_force, m_params.optimal_fiber_length,
-                                   m_params.tendon_slack_length, 0.0)
-    muscle.addNewPathPoint("origin", model.getGround(), osim.Vec3(0, 0, 0))
-    muscle.addNewPathPoint("insertion", body, osim.Vec3(0, 0, 0))
-    for name, value in {
-        "activation_time_constant": s.activation_time_constant,
-        "deactivation_time_constant": s.deactivation_time_constant,
-        "minimum_activation": s.minimum_activation,
-        "max_contraction_velocity": s.max_contraction_velocity,
-        "FmaxTendonStrain": s.tendon_strain_at_max_force,
-        "FmaxMuscleStrain": s.passive_strain_at_max_force,
-        "KshapeActive": s.active_shape,
-        "KshapePassive": s.passive_shape,
-        "Af": s.force_velocity_shape,
-        "Flen": s.max_lengthening_force,
-        "fv_linear_extrap_threshold": L.FV_EXTRAP,
-    }.items():
-        getattr(muscle, f"set_{name}")(value)
-    model.addForce(muscle)
-    coordinate = joint.updCoordinate()
-    coordinate.setDefaultValue(path(0.0))
-    if prescribed:
-        coordinate.setPrescribedFunction(path.opensim)
-        coordinate.setDefaultIsPrescribed(True)
-    controller = osim.PrescribedController()
-    controller.addActuator(muscle)
-    controller.prescribeControlForActuator("m", excitation.opensim)
-    model.addController(controller)
-    state = model.initSystem()
-    muscle.setActivation(state, a0)
-    return model, muscle, state
+    request = {
+        "kind": kind, "path": list(path), "excitation": list(excitation), "a0": a0,
+        "f_max": m_params.max_isometric_force, "l_opt": m_params.optimal_fiber_length,
+        "l_slack": m_params.tendon_slack_length,
+        "muscle": {
+            "activation_time_constant": s.activation_time_constant,
+            "deactivation_time_constant": s.deactivation_time_constant,
+            "minimum_activation": s.minimum_activation,
+            "max_contraction_velocity": s.max_contraction_velocity,
+            "FmaxTendonStrain": s.tendon_strain_at_max_force,
+            "FmaxMuscleStrain": s.passive_strain_at_max_force,
+            "KshapeActive": s.active_shape,
+            "KshapePassive": s.passive_shape,
+            "Af": s.force_velocity_shape,
+            "Flen": s.max_lengthening_force,
+            "fv_linear_extrap_threshold": L.FV_EXTRAP,
+        },
+    }
+    done = subprocess.run([sys.executable, str(REFERENCE)], input=json.dumps(request), capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
 
 
 class Sine:
-    """offset + amplitude sin(omega t), as a Python callable and as an OpenSim Function."""
+    """offset + amplitude sin(omega t), as a Python callable; ``spec`` is what OpenSim's Sine gets."""
 
     def __init__(self, offset: float, amplitude: float, frequency: float):
+        self.spec = (offset, amplitude, frequency)
         self.offset, self.amplitude, self.omega = offset, amplitude, 2 * math.pi * frequency
-        self.opensim = osim.Sine(amplitude, self.omega, 0.0, offset)
 
     def __call__(self, t: float) -> float:
         return self.offset + self.amplitude * math.sin(self.omega * t)
@@ -117,20 +101,8 @@ def _ours(base, path, excitation, a0, l0, t_end, h=1e-5, every=1000):
 def test_fiber_and_activation_dynamics_match_opensim(base, path, excitation):
     path, excitation = Sine(*path), Sine(*excitation)
     a0 = excitation(0.0)
-    model, muscle, state = _opensim_muscle(base, path, excitation, a0)
-    model.equilibrateMuscles(state)
-    l0 = muscle.getFiberLength(state)
-    manager = osim.Manager(model)
-    manager.setIntegratorAccuracy(1e-10)
-    state.setTime(0.0)
-    manager.initialize(state)
-    ref = []
-    for t in np.arange(1, 41) * 0.01:
-        state = manager.integrate(t)
-        model.realizeDynamics(state)
-        ref.append((muscle.getActivation(state), muscle.getFiberLength(state), muscle.getTendonForce(state),
-                    muscle.getFiberVelocity(state)))
-    ref = np.array(ref)
+    reference = _opensim(base, "dynamics", path.spec, excitation.spec, a0)
+    l0, ref = reference["l0"], np.array(reference["rows"])
     ours = _ours(base, path, excitation, a0, l0, 0.4)
     f_max = P.packed[base + L.F_MAX]
     assert np.abs(ours[:, 0] - ref[:, 0]).max() < 1e-8  # both integrate to about 1e-10
@@ -142,8 +114,6 @@ def test_fiber_and_activation_dynamics_match_opensim(base, path, excitation):
 
 @pytest.mark.parametrize("a", [0.01, 0.3, 0.9])
 def test_static_equilibrium_matches_opensim(a):
-    path = Sine(0.331, 0.0, 1.0)
-    model, muscle, state = _opensim_muscle(L.FLEXOR, path, Sine(a, 0.0, 1.0), a, prescribed=False)
-    model.equilibrateMuscles(state)  # the slider is at rest: v_mt = 0, so the fibre is static
-    assert static_fiber_length(a, path(0.0), P.packed, L.FLEXOR) == pytest.approx(
-        muscle.getFiberLength(state), abs=1e-9)
+    path = Sine(0.331, 0.0, 1.0)  # the slider is at rest: v_mt = 0, so the fibre is static
+    reference = _opensim(L.FLEXOR, "static", path.spec, (a, 0.0, 1.0), a)
+    assert static_fiber_length(a, path(0.0), P.packed, L.FLEXOR) == pytest.approx(reference["l_fibre"], abs=1e-9)
