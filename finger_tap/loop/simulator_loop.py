@@ -8,7 +8,10 @@ Around a :class:`~finger_tap.loop.stepper.Stepper`:
   a stall of more than :data:`MAX_LAG_NS`); without it, simulation time is the node's own
   clock, which the generator shares (both on the wall clock, or both on an outside ``/clock``).
   Each tick integrates the commands due up to that time; the last command is held only when
-  none has come for :data:`STALE_NS` of wall time (the generator is gone).
+  the commands have been due for :data:`STALE_NS` of wall time and none came (the generator is
+  gone). The wait counts from the first tick that found a command missing, not from the last
+  command: after a stall of this node (a descheduled process, a page fault), /clock jumps
+  ahead and a sim-time generator can only send the commands for it once it sees it.
 - **Lockstep** (r = 0, needs ``publish_clock``): physics advances only by the commands it
   receives, and ``/clock`` moves on by a window whenever fewer than half a window of commands
   is left, so the generator sends the next window while the last one is integrated.
@@ -29,7 +32,7 @@ from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import Command, Sample, Stepper
 
 NS = 1_000_000_000
-#: Paced: with no command for this long (wall), the last one is held and time goes on, ns.
+#: Paced: with the next command due but missing for this long (wall), the last one is held and time goes on, ns.
 STALE_NS = NS // 2
 #: Paced: simulation time re-anchors to the wall clock when it falls this far behind, ns.
 MAX_LAG_NS = NS
@@ -64,6 +67,7 @@ class SimulatorLoop:
         self._anchor: tuple[int, int] | None = None  #: (simulation, wall) time the paced clock runs from
         self._last_command: int | None = None  #: wall time of the last followed command
         self._ready_at: int | None = None  #: wall time the generator was first matched
+        self._missing_since: int | None = None  #: wall time a tick first found a due command missing
 
     @property
     def lockstep(self) -> bool:
@@ -99,9 +103,15 @@ class SimulatorLoop:
             now = self.clock_ns  # frozen until commands come
         else:
             now = self._paced(wall_ns)
+        physics_ns = self.stepper.t_ns
         samples = self.stepper.step(now)
-        if self._last_command is not None and wall_ns - self._last_command > STALE_NS:
-            samples += self.stepper.hold_until(now)
+        if self.stepper.t_ns != physics_ns:
+            self._missing_since = None  # commands came and were used
+        if self.stepper.started and self.stepper.t_ns + self.stepper.period <= now:  # an interval due, no command
+            if self._missing_since is None:
+                self._missing_since = wall_ns
+            elif wall_ns - self._missing_since > STALE_NS:
+                samples += self.stepper.hold_until(now)
         out = self._output(samples)
         out.clock_ns = self.clock_ns if self.publish_clock else None
         return out
