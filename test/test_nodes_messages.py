@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import rclpy.logging
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
@@ -17,6 +18,7 @@ from finger_tap.ros.messages import (
     MessageError,
     Rejections,
     StampOrder,
+    _float64_array_parses,
     coefficients_message,
     cost_message,
     decode_coefficients,
@@ -33,15 +35,6 @@ from finger_tap.ros.messages import (
 )
 
 COEFFICIENTS = "config/coefficients_6hz.yaml"
-
-
-class FakeLogger:
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, dict]] = []
-
-    def warning(self, message: str, **kwargs: object) -> bool:
-        self.lines.append((message, kwargs))
-        return True
 
 
 def test_excitation_round_trip_and_layout():
@@ -122,15 +115,42 @@ def test_joint_state_stamps_and_order():
         order.check(9)
 
 
-def test_rejections_count_per_topic_and_throttle():
-    logger = FakeLogger()
-    rejections = Rejections(logger, throttle=2.0)
-    for _ in range(3):
-        rejections.reject("muscle_excitation", MessageError("x"))
-    rejections.reject("joint_states", MessageError("y"))
-    assert rejections.counts == {"muscle_excitation": 3, "joint_states": 1}
-    assert rejections.summary() == "rejected 4 messages (joint_states: 1, muscle_excitation: 3)"
-    assert all(kwargs == {"throttle_duration_sec": 2.0} for _, kwargs in logger.lines)
+def test_rejections_count_per_topic_and_warn_once_per_topic_per_throttle_period(capfd):
+    """What rcutils writes (a real logger, read from the process's stderr), on a clock the test moves."""
+    now = [100.0]
+    rejections = Rejections(rclpy.logging.get_logger("rejections_test"), throttle=2.0, clock=lambda: now[0])
+    for k in range(5):  # at 100.0 (warned), 100.6, 101.2, 101.8, 102.4 (warned: 2 s after the first)
+        rejections.reject("muscle_excitation", MessageError(f"bad {k}"))
+        now[0] += 0.6
+    rejections.reject("joint_states", MessageError("y"))  # another topic: its own throttle
+    assert rejections.counts == {"muscle_excitation": 5, "joint_states": 1}
+    assert rejections.summary() == "rejected 6 messages (joint_states: 1, muscle_excitation: 5)"
+    lines = [line for line in capfd.readouterr().err.splitlines() if "[rejections_test]" in line]
+    assert [line.split("]: ")[1] for line in lines] == [
+        "rejected message on 'muscle_excitation' (1 so far): bad 0",
+        "rejected message on 'muscle_excitation' (5 so far): bad 4",
+        "rejected message on 'joint_states' (1 so far): y"], lines
+    assert all(line.startswith("[WARN]") for line in lines)
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00" + bytes(range(40)), b"\x00\x01\x00\x00\xff\xff\xff\x7f",
+                                  Float64MultiArray(data=[0.5, 0.5]), Float64MultiArray(data=[0.5] * 3)])
+def test_bytes_that_are_no_message_are_rejected_without_the_c_deserializer(capfd, data):
+    """It prints a line to stderr for each buffer it cannot parse (5000 lines a second under a flood)."""
+    raw = serialize_message(data) if isinstance(data, Float64MultiArray) else data
+    stream = ExcitationStream()
+    if isinstance(data, Float64MultiArray):  # a whole message with an empty layout: deserialized and checked
+        assert _float64_array_parses(raw) and _float64_array_parses(raw[:-8]) is False
+        if len(data.data) == 2:
+            assert stream._values(raw) == (0.5, 0.5)
+        else:
+            with pytest.raises(MessageError, match="3 values"):
+                stream._values(raw)
+    else:
+        assert not _float64_array_parses(raw)
+        with pytest.raises(MessageError, match="no CDR"):
+            stream._values(raw)
+    assert "exceeds" not in capfd.readouterr().err
 
 
 def test_excitation_stream_bytes_are_the_messages_rclpy_serializes():

@@ -100,9 +100,10 @@ def test_round_trip_under_sim_time(tmp_path, env):
     stamps = np.array([d.header.stamp.sec * 10**9 + d.header.stamp.nanosec for _, d in joints])
     log_times = np.array([t for t, _ in joints])
     assert np.all(np.diff(stamps) > 0) and np.all(np.diff(log_times) >= 0)
-    # log time = receive time on the node's clock, i.e. the latest /clock: within a few ticks of the stamp
+    # log time = receive time on the node's clock, i.e. the latest /clock: near the stamp (the wall clock would be
+    # 1.8e9 s away); how near depends on the scheduling of a loaded machine (p99 0.073 s at load 4), so the median
     lag = (log_times - stamps) * 1e-9
-    assert np.percentile(np.abs(lag), 99) < 0.05, (lag.min(), lag.max())
+    assert np.median(np.abs(lag)) < 0.05 and np.abs(lag).max() < 1.0, (lag.min(), np.median(lag), lag.max())
     muscles = np.array([d.data for topic, _, d in decoded if topic == "/muscle_states"]).reshape(-1, 2, 5)
     np.testing.assert_array_equal(muscles[:, :, 1], traj.activation)
 

@@ -12,6 +12,8 @@ hand-typed ``ros2 topic pub`` works; a layout that is present must match.
 from __future__ import annotations
 
 import math
+import struct
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -49,20 +51,27 @@ class _Logger(Protocol):
 
 
 class Rejections:
-    """Counts rejected messages per topic and logs at most one warning per ``throttle`` seconds."""
+    """Counts rejected messages per topic and logs at most one warning per topic per ``throttle`` seconds.
 
-    def __init__(self, logger: _Logger, throttle: float = 1.0):
+    The throttle is checked here, before anything is formatted: rclpy's own ``throttle_duration_sec``
+    costs about 0.5 ms a call (it inspects the caller's frame), which under a 5 kHz flood of bad
+    messages took the simulator's whole core.
+    """
+
+    def __init__(self, logger: _Logger, throttle: float = 1.0, clock: Callable[[], float] = time.monotonic):
         self._logger = logger
         self._throttle = throttle
+        self._clock = clock  #: s, monotonic
+        self._next_warning: dict[str, float] = {}  #: per topic, the clock time the next warning may come
         self.counts: dict[str, int] = {}
 
     def reject(self, topic: str, error: Exception) -> None:
         """Count one rejected message on ``topic`` and warn (throttled) with the reason."""
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-        self._logger.warning(
-            f"rejected message on '{topic}' ({self.counts[topic]} so far): {error}",
-            throttle_duration_sec=self._throttle,
-        )
+        count = self.counts[topic] = self.counts.get(topic, 0) + 1
+        now = self._clock()
+        if now >= self._next_warning.get(topic, -math.inf):
+            self._next_warning[topic] = now + self._throttle
+            self._logger.warning(f"rejected message on '{topic}' ({count} so far): {error}")
 
     @property
     def total(self) -> int:
@@ -339,9 +348,43 @@ def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
     return stamp_ns(msg), float(position[0]), float(velocity[0])
 
 
+def _float64_array_parses(data: bytes) -> bool:
+    """Whether ``data`` is a whole CDR-serialized Float64MultiArray (either byte order): the walk the C
+    deserializer makes, in Python, bounds checked. Asked first, so bytes that are no message are rejected
+    without the C deserializer, which prints a line to stderr for every buffer it cannot parse."""
+    if len(data) < 4 or data[:2] not in (b"\x00\x00", b"\x00\x01"):
+        return False
+    order = "<" if data[1] == 1 else ">"
+    body, pos = memoryview(data)[4:], 0
+
+    def uint32() -> int:
+        nonlocal pos
+        pos += -pos % 4
+        if pos + 4 > len(body):
+            raise IndexError
+        pos += 4
+        return struct.unpack_from(order + "I", body, pos - 4)[0]
+
+    try:
+        dims = uint32()
+        if 12 * dims > len(body):  # each dimension takes at least 12 bytes
+            return False
+        for _ in range(dims):
+            pos += uint32()  # label, with its NUL
+            uint32(), uint32()  # size, stride
+        uint32()  # data_offset
+        count = uint32()
+    except IndexError:
+        return False
+    pos += -pos % 8
+    return pos + 8 * count <= len(body)
+
+
 def _slow(data: bytes, cls: type, decode: Callable[[Any], Any]) -> Any:
     """Deserialize a message that is not in a fixed layout and check it with ``decode``; MessageError if it is no
     ``cls`` at all."""
+    if cls is Float64MultiArray and not _float64_array_parses(data):
+        raise MessageError(f"undecodable {cls.__name__} ({len(data)} bytes that are no CDR {cls.__name__})")
     try:
         message = deserialize_message(data, cls)
     except Exception as exc:  # not even this type: the CDR does not parse

@@ -25,7 +25,7 @@ from finger_tap.loop.playback import Playback
 from finger_tap.model import Excitation, Plant, State
 from finger_tap.optim.task import Task
 from finger_tap.ros.messages import JointStream, MessageError, Rejections, decode_cost, decode_schedule
-from finger_tap.ros.polling import drain
+from finger_tap.ros.polling import drain, take_waiting
 from finger_tap.ros.qos import offered
 
 #: Samples kept per stream (10 min at 1 kHz).
@@ -39,7 +39,9 @@ class Observer(Node):
         super().__init__(name)
         self.rejections = Rejections(self.get_logger())
         self._joint_stamps = StreamHistory(capacity, 1, np.int64)
-        self._joint = StreamHistory(capacity, 3)  #: theta rad, omega rad/s, arrival (time.monotonic() s)
+        #: theta rad, omega rad/s, arrival (time.monotonic() s), publication (the middleware's source timestamp,
+        #: the publisher's system clock, s)
+        self._joint = StreamHistory(capacity, 4)
         self._desired_stamps = StreamHistory(capacity, 1, np.int64)
         self._desired = StreamHistory(capacity, 1)  #: theta_d rad
         self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry), the last 100
@@ -58,11 +60,14 @@ class Observer(Node):
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
 
-    def _on_joint(self, msg: bytes) -> None:
-        drain(self.joint_sub, msg, self._add_joint)
+    def _on_joint(self, msg: bytes, info: dict) -> None:
+        self._add_joint(msg, info)
+        take_waiting(self.joint_sub, self._add_joint)
 
-    def _add_joint(self, msg: bytes) -> None:
-        self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, True, time.monotonic())
+    def _add_joint(self, msg: bytes, info: dict) -> None:
+        sent = info.get("source_timestamp")
+        self._add(contract.JOINT_STATES.name, msg, self._joint_stamps, self._joint, True, time.monotonic(),
+                  sent * 1e-9 if isinstance(sent, int) else math.nan)
 
     def _on_desired(self, msg: bytes) -> None:
         drain(self.desired_sub, msg, self._add_desired)
@@ -112,6 +117,12 @@ class Observer(Node):
     def arrivals(self) -> np.ndarray:
         """time.monotonic() at the reception of each kept joint_states, s."""
         return self._joint.rows[:, 2]
+
+    @property
+    def sent(self) -> np.ndarray:
+        """When the publisher sent each kept joint_states (its system clock, s; NaN if the middleware did not
+        say): the simulator's own pace, whatever this node's lag in taking them."""
+        return self._joint.rows[:, 3]
 
     @property
     def desired(self) -> tuple[np.ndarray, np.ndarray]:
