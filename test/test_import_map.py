@@ -120,3 +120,19 @@ def test_an_upward_import_fails_the_check(tmp_path, source, expected):
     assert len(found) == 1 and expected in found[0], found
     fine = _package(tmp_path / "ok", {"nodes/fine.py": "from finger_tap.model import plant\nimport rclpy\n"})
     assert violations(fine, LAYERS) == []
+
+
+#: What a node or the simulate command must not load at start-up: the solver's, the collocation's, the
+#: population study's and the viewer's dependencies (cma and scipy.stats alone cost about 1.5 s of CPU).
+HEAVY = ("cma", "scipy.stats", "scipy.optimize", "casadi", "dask", "distributed", "pyarrow", "rerun", "matplotlib")
+
+
+@pytest.mark.parametrize("module", ["finger_tap.nodes.simulator", "finger_tap.nodes.excitation_generator",
+                                    "finger_tap.nodes.recorder", "finger_tap.commands.simulate"])
+def test_the_1khz_nodes_and_simulate_start_without_the_solvers(module):
+    import subprocess
+    import sys
+
+    code = f"import sys, {module}; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert loaded == [], f"{module} loads {loaded}"
