@@ -73,7 +73,7 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
     assert {"unsaturated_excitation", "tracking_error", "j2_knee"} <= set(criteria)
     assert all({"definition", "value"} <= set(v) for v in criteria.values())
     report = (tmp_path / "REPORT.md").read_text()
-    assert "| claim | paper | finger_tap | verdict |" in report
+    assert "| claim | paper | finger_tap | rule | verdict |" in report
     for png in ("fig2_3Hz.png", "fig4_costs.png", "fig5_frequency_response.png", "fig6_force_length_velocity.png"):
         assert (tmp_path / png).stat().st_size > 10_000 and f"({png})" in report
 

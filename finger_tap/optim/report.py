@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from finger_tap.model import Plant
-from finger_tap.optim.criteria import saturated
+from finger_tap.optim.criteria import KNEE_LEVEL, SATURATION, hinge_fit, j2_knee_estimate, log_j2, saturated
 from finger_tap.optim.parametrization_report import section as parametrization_section
 from finger_tap.optim.records import GROUPS, CaseRecord, CriterionValue, StudyResults
 
@@ -57,13 +57,20 @@ the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) 
 """
 
 
+#: The verdicts a claim row can have: "undetermined" where the study's numbers cannot decide.
+AGREES, DIFFERS, UNDETERMINED = "agrees", "differs", "undetermined"
+#: The specific-tension row: J2 at the highest tension at most this fraction of J2 at the lowest.
+TENSION_J2_FALL = 0.9
+
+
 @dataclass(frozen=True)
 class Claim:
-    """One row of the claim table: what the paper says, what finger_tap finds, and the verdict."""
+    """One row of the claim table: what the paper says, what finger_tap finds, the rule and its verdict."""
 
     claim: str
     paper: str
     finding: str
+    rule: str
     verdict: str
 
 
@@ -91,24 +98,51 @@ def _criteria_text(results: StudyResults, small: bool = False) -> str:
     return ", ".join(f"{k}: {_limit(v, small)} Hz" for k, v in results.max_tapping_frequency.items())
 
 
+def _verdict(ok: bool) -> str:
+    return AGREES if ok else DIFFERS
+
+
+def _knee_text(records: list[CaseRecord]) -> str:
+    estimate = j2_knee_estimate(records)
+    if estimate is None:
+        return "no knee of log10 J2 (none significant inside the sweep)"
+    return f"knee of log10 J2 at {estimate.knee:.2f} Hz ({estimate.low:.2f}-{estimate.high:.2f} Hz)"
+
+
 def claim_maximum_frequency(results: StudyResults, plant: Plant) -> Claim:
-    unsat = results.max_tapping_frequency["unsaturated_excitation"].value
+    entry = results.max_tapping_frequency["unsaturated_excitation"]
+    unsat = entry.value
+    if entry.at_sweep_end:
+        verdict = UNDETERMINED
+    else:
+        verdict = _verdict(unsat is not None and 5.5 <= unsat <= 6.5)
     return Claim("Maximum tapping frequency", "about 6 Hz (experiments 6.25-6.6 Hz)", _criteria_text(results),
-                 "agrees" if unsat is not None and 5.5 <= unsat <= 6.5 else "differs")
+                 "unsaturated_excitation (the headline criterion) in 5.5-6.5 Hz; undetermined when it is the "
+                 "sweep's end", verdict)
 
 
 def claim_extensor_saturates(results: StudyResults, plant: Plant) -> Claim:
     first = next((r.frequency for r in results.cases["sweep"] if saturated(r.max_u_extensor)), None)
     return Claim("Extensor saturates (u_ext = 1)", "at about 6.5 Hz",
                  f"first sweep frequency with saturated max u_ext: {_fmt(first)} Hz",
-                 "agrees" if first is not None and 6.0 <= first <= 7.0 else "differs")
+                 f"first sweep frequency with max u_ext >= {SATURATION:g} in 6-7 Hz",
+                 _verdict(first is not None and 6.0 <= first <= 7.0))
 
 
 def claim_tracking_knee(results: StudyResults, plant: Plant) -> Claim:
-    knee = results.max_tapping_frequency["j2_knee"].value
+    sweep = results.cases["sweep"]
+    first = next((r.frequency for r in sweep if saturated(r.max_u_extensor)), None)
+    rule = (f"two lines fitted to log10 J2 against frequency, meeting at the first saturated frequency: the upper "
+            f"one steeper (one-sided t test at {KNEE_LEVEL:g}); undetermined without two frequencies on each side")
+    f, y = log_j2(sweep)
+    if first is None or np.sum(f < first) < 2 or np.sum(f > first) < 2:
+        return Claim("Tracking worsens faster beyond saturation", "slope change of log J2 after 6-6.5 Hz",
+                     f"first saturated frequency {_fmt(first)} Hz; " + _knee_text(sweep), rule, UNDETERMINED)
+    fit = hinge_fit(f, y, first)
     return Claim("Tracking worsens faster beyond saturation", "slope change of log J2 after 6-6.5 Hz",
-                 f"knee of log10 J2 at {_fmt(knee)} Hz",
-                 "agrees" if knee is not None and 5.5 <= knee <= 7.0 else "differs")
+                 f"slope of log10 J2 {fit.slope:.3f} per Hz below {first:g} Hz, {fit.slope + fit.slope_change:.3f} "
+                 f"above (change {fit.slope_change:.3f} +/- {fit.slope_change_se:.3f}); " + _knee_text(sweep),
+                 rule, _verdict(fit.steeper()))
 
 
 def claim_two_hertz(results: StudyResults, plant: Plant) -> Claim | None:
@@ -119,7 +153,7 @@ def claim_two_hertz(results: StudyResults, plant: Plant) -> Claim | None:
     return Claim("2 Hz: extensor does most of the work, flexor nearly silent", "qualitative",
                  f"rms error {r2.rms_error_deg:.3f} deg; mean a_ext {r2.mean_a_extensor:.4f} vs a_flex "
                  f"{r2.mean_a_flexor:.4f} (x{ratio:.1f}); max u_flex {r2.max_u_flexor:.3f}",
-                 "agrees" if ratio > 2 else "differs")
+                 "mean a_ext more than twice mean a_flex at 2 Hz", _verdict(ratio > 2))
 
 
 def claim_half_mass(results: StudyResults, plant: Plant) -> Claim | None:
@@ -131,7 +165,7 @@ def claim_half_mass(results: StudyResults, plant: Plant) -> Claim | None:
     return Claim("50 % mass and inertia at 2 Hz", "tracking as good, excitations roughly half",
                  f"rms error {m.rms_error_deg:.3f} vs {r2.rms_error_deg:.3f} deg; max u_ext {m.max_u_extensor:.3f} "
                  f"vs {r2.max_u_extensor:.3f} (x{ratio:.2f}); mean a_ext x{m.mean_a_extensor / r2.mean_a_extensor:.2f}",
-                 "agrees" if 0.35 <= ratio <= 0.7 else "differs")
+                 "max u_ext at half mass 0.35-0.7 of the full mass's at 2 Hz", _verdict(0.35 <= ratio <= 0.7))
 
 
 def claim_activation_response(results: StudyResults, plant: Plant) -> Claim | None:
@@ -144,7 +178,8 @@ def claim_activation_response(results: StudyResults, plant: Plant) -> Claim | No
     return Claim("Activation dynamics: low-pass, -3 dB near 4.5 Hz, 4 dB (63 %) at 6 Hz", "4.5 Hz, 4 dB",
                  f"c = 0.5, A = 0.5: {op.bandwidth_3db_hz:.2f} Hz, {op.attenuation_6hz_db:.2f} dB "
                  f"({10 ** (-op.attenuation_6hz_db / 20):.0%}); other operating points: {others}",
-                 "agrees" if ok else "differs")
+                 "at c = 0.5, A = 0.5: bandwidth within 0.5 Hz of 4.5 Hz and attenuation within 0.5 dB of 4 dB",
+                 _verdict(ok))
 
 
 def claim_fiber_speed(results: StudyResults, plant: Plant) -> Claim | None:
@@ -154,30 +189,38 @@ def claim_fiber_speed(results: StudyResults, plant: Plant) -> Claim | None:
     speed = r6.max_fiber_speed
     return Claim("Fibre shortening speed at about 6 Hz", "up to 117 mm/s (0.66 L_opt/s)",
                  f"max fibre speed {speed * 1e3:.0f} mm/s ({speed / plant.flexor.optimal_fiber_length:.2f} L_opt/s)",
-                 "agrees" if 0.08 <= speed <= 0.16 else "differs")
+                 "max fibre speed at 6 Hz in 80-160 mm/s", _verdict(0.08 <= speed <= 0.16))
+
+
+def higher_limit(main: float | None, main_at_end: bool, small: float | None, small_at_end: bool) -> str:
+    """Whether a limit ``small`` (Hz) lies above ``main`` (Hz); a value at its sweep's end is only a lower bound.
+
+    None means the criterion fails at the sweep's first frequency (a limit below it).
+    """
+    if small is None:
+        return UNDETERMINED if main is None else DIFFERS
+    if main is None:
+        return AGREES
+    if small > main:
+        return UNDETERMINED if main_at_end else AGREES
+    return UNDETERMINED if small_at_end else DIFFERS
 
 
 def claim_small_amplitude(results: StudyResults, plant: Plant) -> Claim | None:
-    sweep, small = results.cases["sweep"], results.cases["small_amplitude"]
+    small = results.cases["small_amplitude"]
     if not small:
         return None
-    track = results.max_tapping_frequency["tracking_error"]
-    higher = (track.value_small_amplitude or 0) > (track.value or 0) or (
-        track.at_sweep_end_small_amplitude and small[-1].frequency > sweep[-1].frequency)
+    entry = results.max_tapping_frequency["unsaturated_excitation"]
+    verdict = higher_limit(entry.value, entry.at_sweep_end, entry.value_small_amplitude,
+                           entry.at_sweep_end_small_amplitude)
     top = small[-1]
-    if track.at_sweep_end_small_amplitude:
-        limit = f"no limit found up to {top.frequency:g} Hz"
-    elif track.value_small_amplitude is None:
-        limit = f"tracking fails from {small[0].frequency:g} Hz"
-    else:
-        limit = f"limit {track.value_small_amplitude:g} Hz"
     return Claim("Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck",
                  "about 7.5 Hz, co-contraction",
                  _criteria_text(results, small=True)
                  + f"; at {top.frequency:g} Hz: rms {top.rms_error_deg:.2f} deg, max u flex {top.max_u_flexor:.2f}, "
                  f"ext {top.max_u_extensor:.2f}, mean a flex {top.mean_a_flexor:.3f}, ext {top.mean_a_extensor:.3f}",
-                 ("higher frequencies: agrees; " if higher else "higher frequencies: differs; ")
-                 + f"{limit} (paper about 7.5 Hz)")
+                 "unsaturated_excitation of the small amplitude above the full amplitude's; undetermined when the "
+                 "comparison rests on a sweep's end (a lower bound)", verdict)
 
 
 def claim_specific_tension(results: StudyResults, plant: Plant) -> Claim | None:
@@ -186,14 +229,17 @@ def claim_specific_tension(results: StudyResults, plant: Plant) -> Claim | None:
         return None
     text = "; ".join(f"{r.frequency:g} Hz, {r.specific_tension:g} N/cm^2: J2 {r.J2:.3g}, rms "
                      f"{r.rms_error_deg:.2f} deg, max u_ext {r.max_u_extensor:.2f}" for r in tension)
-    state = {(r.frequency, r.specific_tension): saturated(r.max_u_extensor) for r in tension}
-    flips = sorted({f for f, _ in state if len({v for (g, _), v in state.items() if g == f}) > 1})
-    falls = all(np.all(np.diff([r.J2 for r in sorted(tension, key=lambda r: r.specific_tension)
-                                if r.frequency == f]) < 0) for f in {r.frequency for r in tension})
-    verdict = ("agrees: " + (f"at {', '.join(f'{f:g}' for f in flips)} Hz whether the extensor saturates "
-                             "depends on the tension; " if flips else "")
-               + ("J2 falls as the tension rises" if falls else "J2 not monotone in the tension"))
-    return Claim("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text, verdict)
+    frequencies = sorted({r.frequency for r in tension})
+    ends = [(min(rows, key=lambda r: r.specific_tension), max(rows, key=lambda r: r.specific_tension))
+            for f in frequencies if len(rows := [r for r in tension if r.frequency == f]) > 1]
+    if not ends:
+        return Claim("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
+                     "needs two tensions at a frequency", UNDETERMINED)
+    falls = all(high.J2 <= TENSION_J2_FALL * low.J2 for low, high in ends)
+    frees = any(saturated(low.max_u_extensor) and not saturated(high.max_u_extensor) for low, high in ends)
+    return Claim("Result depends on specific tension", "qualitative (15-100 N/cm^2 in the literature)", text,
+                 f"from the lowest to the highest tension J2 falls to at most {TENSION_J2_FALL:g} of its value at "
+                 "every tension frequency, or the extensor stops saturating at one", _verdict(falls or frees))
 
 
 #: The claim rows, in table order; each returns None when the study lacks its cases.
@@ -219,8 +265,8 @@ def write_report(results: StudyResults, plant: Plant, figures: dict[str, str], p
     out += [f"Plan: sweep {plan['frequencies'][0]:g}-{plan['frequencies'][-1]:g} Hz "
             f"({len(plan['frequencies'])} frequencies), quick = {plan['quick']}, seed {plan['seed']}.", ""]
     out += ["## Claims of the paper against finger_tap", "",
-            "| claim | paper | finger_tap | verdict |", "|---|---|---|---|"]
-    out += [f"| {c.claim} | {c.paper} | {c.finding} | {c.verdict} |" for c in claims(results, plant)]
+            "| claim | paper | finger_tap | rule | verdict |", "|---|---|---|---|---|"]
+    out += [f"| {c.claim} | {c.paper} | {c.finding} | {c.rule} | {c.verdict} |" for c in claims(results, plant)]
     out += ["", "## Maximum tapping frequency", "", "| criterion | definition | A = 0.31 rad | A = 25 % |",
             "|---|---|---|---|"]
     out += [f"| {k} | {v.definition} | {_limit(v)} | {_limit(v, small=True)} |"

@@ -1,0 +1,128 @@
+"""The claim table's verdicts, each computed by its stated rule: a study built to agree, and one built to differ."""
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+from test_optim_criteria import record
+
+from finger_tap.model import default_plant
+from finger_tap.optim import report
+from finger_tap.optim.criteria import max_tapping_frequency
+from finger_tap.optim.records import ResponseSummary, StudyResults
+from finger_tap.optim.report import AGREES, DIFFERS, UNDETERMINED, higher_limit
+
+PLANT = default_plant()
+MAIN = np.arange(2.0, 7.51, 0.5)  # Hz, the paper's sweep
+SMALL = np.arange(2.0, 10.01, 0.5)  # Hz
+
+
+def hinge_j2(f, knee, below, above):
+    """J2 whose log10 rises by ``below`` per Hz up to ``knee`` (Hz), ``above`` beyond, with +/- 1 % ripple."""
+    wobble = 0.01 * (-1.0) ** np.arange(len(f))
+    return 10 ** (-4 + below * (f - 2) + (above - below) * np.maximum(0, f - knee) + wobble)
+
+
+def rows(frequencies, saturates_from, j2, amplitude=0.31, **fields):
+    """Sweep records: max u_ext rises to 1 at ``saturates_from`` Hz, the flexor stays low."""
+    return [record(frequency=float(f), amplitude=amplitude, J2=float(j), rms_error_deg=0.05 * f,
+                   max_u_flexor=0.3, max_u_extensor=1.0 if f >= saturates_from else 0.5 + 0.05 * f,
+                   mean_a_extensor=0.1, mean_a_flexor=0.02, max_fiber_speed=0.1, **fields)
+            for f, j in zip(frequencies, j2, strict=True)]
+
+
+def tension_rows(j2_by_tension, saturated_by_tension=None):
+    saturated_by_tension = saturated_by_tension or {}
+    return [record(frequency=f, amplitude=0.31, specific_tension=s, J2=j, rms_error_deg=1.0,
+                   max_u_extensor=1.0 if saturated_by_tension.get(s) else 0.9)
+            for f in (6.0, 7.0) for s, j in j2_by_tension.items()]
+
+
+def study(sweep=None, small=None, mass_50=None, tension=None, response=(4.5, 4.0)):
+    """A study whose numbers agree with every claim of the paper unless told otherwise."""
+    results = StudyResults({"frequencies": list(MAIN), "quick": False, "seed": 0})
+    sweep = rows(MAIN, 6.5, hinge_j2(MAIN, 6.5, 0.25, 0.75)) if sweep is None else sweep
+    small = rows(SMALL, 9.0, hinge_j2(SMALL, 9.0, 0.2, 0.6), amplitude=0.0775) if small is None else small
+    mass_50 = [dataclasses.replace(sweep[0], mass_scale=0.5, max_u_extensor=0.5 * sweep[0].max_u_extensor)
+               ] if mass_50 is None else mass_50
+    tension = tension_rows({35.0: 2e-2, 50.0: 1.5e-2, 70.0: 1e-2}) if tension is None else tension
+    for group, records in (("sweep", sweep), ("small_amplitude", small), ("mass_50", mass_50),
+                           ("specific_tension", tension)):
+        for r in records:
+            results.add(group, r)
+    results.frequency_response = [ResponseSummary(0.5, 0.5, (1.0,), (1.0,), (0.0,), *response),
+                                  ResponseSummary(0.3, 0.2, (1.0,), (1.0,), (0.0,), 6.0, 2.0)]
+    results.max_tapping_frequency = max_tapping_frequency(results.cases["sweep"], results.cases["small_amplitude"])
+    return results
+
+
+def verdict(claim, results):
+    return claim(results, PLANT).verdict
+
+
+def test_a_study_built_to_agree_agrees_with_every_claim():
+    results = study()
+    table = report.claims(results, PLANT)
+    assert len(table) == len(report.CLAIMS)
+    assert {c.claim: c.verdict for c in table} == {c.claim: AGREES for c in table}
+    assert all(c.rule for c in table)
+
+
+@pytest.mark.parametrize(("claim", "changes"), [
+    (report.claim_maximum_frequency, {"sweep": rows(MAIN, 5.0, hinge_j2(MAIN, 5.0, 0.25, 0.75))}),
+    (report.claim_maximum_frequency, {"sweep": rows(MAIN, 7.5, hinge_j2(MAIN, 7.5, 0.25, 0.75))}),
+    (report.claim_extensor_saturates, {"sweep": rows(MAIN, 5.0, hinge_j2(MAIN, 5.0, 0.25, 0.75))}),
+    (report.claim_extensor_saturates, {"sweep": rows(MAIN, 7.5, hinge_j2(MAIN, 7.5, 0.25, 0.75))}),
+    (report.claim_tracking_knee, {"sweep": rows(MAIN, 6.5, hinge_j2(MAIN, 6.5, 0.4, 0.4))}),  # a straight line
+    (report.claim_tracking_knee, {"sweep": rows(MAIN, 6.5, hinge_j2(MAIN, 6.5, 0.5, 0.2))}),  # slower beyond
+    (report.claim_two_hertz, {"sweep": [dataclasses.replace(r, mean_a_flexor=0.06) for r in study().cases["sweep"]]}),
+    (report.claim_half_mass, {"mass_50": [dataclasses.replace(study().cases["sweep"][0], mass_scale=0.5)]}),
+    (report.claim_activation_response, {"response": (3.0, 4.0)}),
+    (report.claim_activation_response, {"response": (4.5, 6.0)}),
+    (report.claim_fiber_speed, {"sweep": [dataclasses.replace(r, max_fiber_speed=0.2)
+                                          for r in study().cases["sweep"]]}),
+    # the small amplitude saturating from 3 Hz (its limit 2.5 Hz, below the full amplitude's 6 Hz)
+    (report.claim_small_amplitude, {"small": rows(SMALL, 3.0, hinge_j2(SMALL, 3.0, 0.2, 0.6), amplitude=0.0775)}),
+    # J2 rising with the tension and no saturation flip
+    (report.claim_specific_tension, {"tension": tension_rows({35.0: 1e-2, 50.0: 1.5e-2, 70.0: 2e-2})}),
+    # J2 falling by only 5 %
+    (report.claim_specific_tension, {"tension": tension_rows({35.0: 1e-2, 50.0: 0.98e-2, 70.0: 0.95e-2})}),
+])
+def test_a_study_built_to_differ_differs(claim, changes):
+    assert verdict(claim, study()) == AGREES
+    assert verdict(claim, study(**changes)) == DIFFERS
+
+
+def test_the_tension_claim_agrees_when_a_higher_tension_ends_saturation():
+    flat = {35.0: 1e-2, 50.0: 1e-2, 70.0: 1e-2}
+    assert verdict(report.claim_specific_tension, study(tension=tension_rows(flat))) == DIFFERS
+    assert verdict(report.claim_specific_tension, study(tension=tension_rows(flat, {35.0: True}))) == AGREES
+    # saturation appearing at the higher tension is the wrong way round
+    assert verdict(report.claim_specific_tension, study(tension=tension_rows(flat, {70.0: True}))) == DIFFERS
+
+
+def test_a_limit_at_the_sweeps_end_is_only_a_lower_bound():
+    assert higher_limit(6.0, False, 8.5, False) == AGREES
+    assert higher_limit(6.0, False, 10.0, True) == AGREES  # at least 10 Hz, above 6
+    assert higher_limit(6.0, False, 5.0, False) == DIFFERS
+    assert higher_limit(6.0, False, 6.0, False) == DIFFERS
+    assert higher_limit(6.0, False, 5.0, True) == UNDETERMINED  # the small sweep stopped at 5 Hz
+    assert higher_limit(7.5, True, 8.0, False) == UNDETERMINED  # the main limit is at least 7.5 Hz
+    assert higher_limit(6.0, False, None, False) == DIFFERS  # fails from the small sweep's first frequency
+    assert higher_limit(None, False, 3.0, False) == AGREES
+    assert higher_limit(None, False, None, False) == UNDETERMINED
+    # a small sweep ending at 10 Hz unsaturated, against a main sweep unsaturated to its end: undecided
+    never = rows(MAIN, 99.0, hinge_j2(MAIN, 6.5, 0.25, 0.75))
+    assert verdict(report.claim_small_amplitude, study(sweep=never)) == UNDETERMINED
+    assert verdict(report.claim_maximum_frequency, study(sweep=never)) == UNDETERMINED
+
+
+def test_the_knee_claim_needs_frequencies_on_both_sides_of_saturation():
+    late = rows(MAIN, 7.5, hinge_j2(MAIN, 7.5, 0.25, 0.75))
+    assert verdict(report.claim_tracking_knee, study(sweep=late)) == UNDETERMINED
+    finding = report.claim_tracking_knee(study(), PLANT).finding  # built with slopes 0.25 and 0.75 per Hz
+    below, above, knee = (float(x) for x in re.search(
+        r"J2 ([\d.]+) per Hz below 6.5 Hz, ([\d.]+) above.*knee of log10 J2 at ([\d.]+) Hz", finding).groups())
+    assert below == pytest.approx(0.25, abs=0.01) and above == pytest.approx(0.75, abs=0.01)
+    assert knee == pytest.approx(6.5, abs=0.1)
