@@ -80,7 +80,8 @@ def test_equal_cost_frequency_interpolates_log_cost_in_frequency():
 
 
 def test_free_records_meet_the_criteria_as_case_records_do():
-    cases = sweep([0.2, 0.5, 0.9, 1.0, 1.0, 1.0], [0.1, 0.5, 1.0, 2.5, 6.0, 9.0], [1e-4, 3e-4, 6e-4, 1e-3, 3e-3, 1e-2])
+    knee = [1e-4 * 10 ** (0.25 * (f - 2) + 0.5 * max(0.0, f - 3.5)) for f in np.arange(2.0, 4.6, 0.5)]  # at 3.5 Hz
+    cases = sweep([0.2, 0.5, 0.9, 1.0, 1.0, 1.0], [0.1, 0.5, 1.0, 2.5, 6.0, 9.0], knee)
     twins = [free(r.frequency, max_u_flexor=r.max_u_flexor, max_u_extensor=r.max_u_extensor,
                   rms_error_deg=r.rms_error_deg, J2=r.J2) for r in cases]
     assert limits(twins) == limits(cases) == {"unsaturated_excitation": "3", "tracking_error": "3", "j2_knee": "3.5"}
