@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench lint clean viewer-deps
+.PHONY: run test bench lint clean viewer-deps mutation
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,13 @@ test: $(STAMP) viewer-deps
 ## Speed figures (not timed tests).
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+## Mutation testing, not part of CI (CPU heavy; niced): cosmic-ray over the core modules against their fast tests,
+## in copies of the tree under build/mutation/; MUTATION_SAMPLE=N tests a seeded N mutants per module (0: all).
+MUTATION_SAMPLE ?= 0
+mutation: $(STAMP)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements-mutation.txt
+	$(BIN)/python mutation/run.py --sample $(MUTATION_SAMPLE)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,0 +1,69 @@
+"""rosbag2 bag metadata (version 9) as finger_tap writes it: QoS durations, counts, time span, what is missing."""
+
+from __future__ import annotations
+
+import yaml
+
+from finger_tap.io.bag_metadata import (
+    MISSING_KEY,
+    STOPPED_KEY,
+    BagSummary,
+    QosOffer,
+    TopicRecord,
+    missing_of,
+    qos_profiles_yaml,
+    ros_distro,
+)
+
+RMW_DURATION_INFINITE = 2**63 - 1  # ns, rmw/time.h
+
+
+def summary(**fields) -> BagSummary:
+    values = dict(topics=[TopicRecord("/joint_states", "sensor_msgs/msg/JointState", count=7),
+                          TopicRecord("/clock", "rosgraph_msgs/msg/Clock", count=5)],
+                  start_ns=1_000_000_000, end_ns=3_500_000_000, files=["run.mcap"])
+    values.update(fields)
+    return BagSummary(**values)
+
+
+def test_qos_durations_are_sec_and_nsec_and_infinite_by_default():
+    node = QosOffer(deadline=1_500_000_007, reliability="best_effort", depth=3).as_yaml_node()
+    assert node["deadline"] == {"sec": 1, "nsec": 500_000_007}
+    assert node["lifespan"] == node["liveliness_lease_duration"] == {
+        "sec": RMW_DURATION_INFINITE // 10**9, "nsec": RMW_DURATION_INFINITE % 10**9}
+    assert (node["reliability"], node["depth"], node["history"], node["durability"]) == (
+        "best_effort", 3, "keep_last", "volatile")
+    assert qos_profiles_yaml([]) == ""
+    assert yaml.safe_load(qos_profiles_yaml([QosOffer(), QosOffer(durability="transient_local")])) == [
+        QosOffer().as_yaml_node(), QosOffer(durability="transient_local").as_yaml_node()]
+
+
+def test_counts_and_time_span():
+    meta = yaml.safe_load(summary().serialized())
+    assert meta["version"] == 9 and meta["message_count"] == 12
+    assert meta["duration"] == {"nanoseconds": 2_500_000_000}
+    assert meta["starting_time"] == {"nanoseconds_since_epoch": 1_000_000_000}
+    assert [(t["topic_metadata"]["name"], t["message_count"]) for t in meta["topics_with_message_count"]] == [
+        ("/joint_states", 7), ("/clock", 5)]
+    assert meta["files"] == [{"path": "run.mcap", "starting_time": {"nanoseconds_since_epoch": 1_000_000_000},
+                              "duration": {"nanoseconds": 2_500_000_000}, "message_count": 12}]
+    assert yaml.safe_load(summary(end_ns=0).metadata_yaml())["rosbag2_bagfile_information"]["duration"] == {
+        "nanoseconds": 0}  # never negative
+
+
+def test_what_a_recording_lacks_round_trips():
+    missing = {"/joint_states": 3, "/clock": 1}
+    meta = yaml.safe_load(summary(missing=missing).serialized())
+    assert missing_of(meta) == missing and STOPPED_KEY not in meta["custom_data"]
+    stopped = yaml.safe_load(summary(stopped_early="disk full").metadata_yaml())["rosbag2_bagfile_information"]
+    assert stopped["custom_data"][STOPPED_KEY] == "disk full" and missing_of(stopped) == {}
+    assert missing_of(None) is None and missing_of({}) is None and missing_of({"custom_data": {}}) is None
+    assert missing_of({"custom_data": None}) is None
+    assert missing_of({"custom_data": {MISSING_KEY: "{}"}}) == {}
+
+
+def test_ros_distro_follows_the_environment(monkeypatch):
+    monkeypatch.setenv("ROS_DISTRO", "rolling")
+    assert ros_distro() == "rolling"
+    monkeypatch.delenv("ROS_DISTRO")
+    assert ros_distro() == "kilted"
