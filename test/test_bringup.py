@@ -1,4 +1,5 @@
-"""``finger-tap bringup`` end to end: live vs offline within 0.5 deg RMS, clean stops on SIGINT/SIGTERM."""
+"""``finger-tap bringup`` end to end: live vs offline within ``AGREEMENT_LIMIT`` (0.1 deg RMS), clean stops on
+SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from finger_tap.commands.bringup import AGREEMENT_LIMIT
 from finger_tap.ros.processes import ros_environment, unique_domain_id
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -40,8 +42,12 @@ def processes():
 
 
 def difference_rms(output: str) -> float:
-    match = re.search(r"live vs offline\s+([0-9.]+) deg RMS", output)
+    """The summary's live vs offline RMS, deg."""
+    match = re.search(r"live vs offline\s+([0-9.]+) deg RMS, [0-9.]+ deg max \((within|EXCEEDS) ([0-9.]+) deg\)",
+                      output)
     assert match, output
+    assert float(match.group(3)) == AGREEMENT_LIMIT and (match.group(2) == "within") == (
+        float(match.group(1)) <= AGREEMENT_LIMIT), output
     return float(match.group(1))
 
 
@@ -53,7 +59,7 @@ def test_live_motion_matches_the_offline_simulation(tmp_path, processes, rtf, pu
     output, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, output
     assert "stopped (end of --duration)" in output and ALL_ZERO in output, output
-    assert difference_rms(output) < 0.5
+    assert difference_rms(output) <= AGREEMENT_LIMIT, output
 
 
 def test_publish_rate_must_divide_the_command_rate(tmp_path):
@@ -67,7 +73,7 @@ def test_optimizer_solving_at_start_drives_the_motion(tmp_path, processes):
     processes.append(proc)
     output, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0 and ALL_ZERO in output, output
-    assert difference_rms(output) < 0.5
+    assert difference_rms(output) <= AGREEMENT_LIMIT, output
     assert (tmp_path / "run" / "coefficients.yaml").is_file()
 
 
@@ -85,4 +91,4 @@ def test_signal_stops_bringup_and_every_node_cleanly(tmp_path, processes, sig, r
     output, _ = proc.communicate(timeout=120)
     assert proc.returncode == 0, output
     assert f"stopped ({reason})" in output and ALL_ZERO in output, output
-    assert difference_rms(output) < 0.5
+    assert difference_rms(output) <= AGREEMENT_LIMIT, output

@@ -19,9 +19,11 @@ def _paper_series(c, f, t):
 def test_paper_and_linear_forms_give_the_same_excitation():
     f = 5.5
     paper = np.concatenate([[0.8], RNG.uniform(0, 0.05, 7), RNG.uniform(-math.pi, math.pi, 7)])
-    exc = Excitation(f, paper, paper[::-1].copy() * 0 + paper)
+    other = np.concatenate([[0.4], RNG.uniform(0, 0.05, 7), RNG.uniform(-math.pi, math.pi, 7)])
+    exc = Excitation(f, paper, other)
     t = np.linspace(0, 2 / f, 777)
     np.testing.assert_allclose(exc.evaluate(t)[:, 0], _paper_series(paper, f, t), atol=1e-13)
+    np.testing.assert_allclose(exc.evaluate(t)[:, 1], _paper_series(other, f, t), atol=1e-13)
 
 
 def test_linear_to_paper_round_trip():
@@ -64,9 +66,31 @@ def test_validation_names_the_field(flexor, message):
     assert message in str(info.value)
 
 
+def _constant(u: float) -> np.ndarray:
+    """Paper-form coefficients of the constant excitation u (u = A0 / 2)."""
+    c = np.zeros(15)
+    c[0] = 2 * u
+    return c
+
+
+@pytest.mark.parametrize("level", [0.0, 1.0])
+@pytest.mark.parametrize("muscle", ["flexor", "extensor"])
+def test_the_bound_check_allows_1e_5_and_no_more(level, muscle):
+    """Optimizers meet 0 <= u <= 1 to about 1e-5 (excitation.py): just inside that slack passes, just outside fails."""
+    outward = 1.0 if level == 1.0 else -1.0
+    for excess, accepted in ((0.9e-5, True), (1.1e-5, False)):
+        u = level + outward * excess
+        exc = Excitation(2.0, *(_constant(u if m == muscle else 0.5) for m in ("flexor", "extensor")))
+        if accepted:
+            assert exc.validated(7) is exc
+        else:
+            with pytest.raises(CoefficientError, match=f"'{muscle}' excitation must stay in"):
+                exc.validated(7)
+
+
 def test_file_round_trip(tmp_path):
     paper = np.concatenate([[0.5], RNG.uniform(0, 0.03, 7), RNG.uniform(-3, 3, 7)])
-    exc = Excitation(4.5, paper, paper * [1] + 0, 0.31)
+    exc = Excitation(4.5, paper, np.concatenate([[0.6], RNG.uniform(0, 0.03, 7), RNG.uniform(-3, 3, 7)]), 0.31)
     path = tmp_path / "c.yaml"
     save_coefficients(path, exc, {"J": 0.01, "starts": 4})
     back = load_coefficients(path, 7)

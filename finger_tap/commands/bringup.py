@@ -31,8 +31,11 @@ from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
 if TYPE_CHECKING:
     from finger_tap.ros.observer import Observer
 
-#: Live and offline theta must agree to this RMS, deg.
-AGREEMENT_LIMIT = 0.5
+#: Live and offline theta must agree to this RMS, deg. Measured 0.012 deg (real time and lockstep at 100 Hz, 6 Hz
+#: set, 2 s; 0.038 deg before the start-up fixes): the hold of mid-interval samples, which is deterministic. The limit
+#: is 2.6 times the largest measured, and below the two timing faults it must catch by as much: commands sampled at
+#: the start of their hold interval (0.29 deg) and commands 1 ms ahead of their stamps (0.50 deg).
+AGREEMENT_LIMIT = 0.1
 #: Wall seconds to wait at the end for the latched schedule, if the observer has not got it yet.
 SCHEDULE_WAIT = 10.0
 #: Largest real-time factor the simulator accepts.
