@@ -1,14 +1,17 @@
 """`finger-tap optimize` as a user runs it."""
 
+import dataclasses
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
-from finger_tap.model import load_coefficients
+from finger_tap.model import default_plant, load_coefficients
+from finger_tap.optim import SolveSettings, default_task, optimize
 
 
 def finger_tap(*args):
@@ -25,10 +28,21 @@ def test_optimize_writes_a_coefficient_file_with_metrics(tmp_path):
     excitation = load_coefficients(out, order=7)
     assert excitation.frequency == 3.0 and excitation.amplitude == 0.2
     doc = yaml.safe_load(out.read_text())
-    assert doc["metrics"]["constraint_violation"] <= 1e-9
+    assert excitation.bound_violation(samples=20000) <= 1e-6  # the bound, on a grid five times the solver's
     printed = dict(line.split(": ", 1) for line in res.stdout.splitlines() if ": " in line and "->" not in line)
     assert float(printed["J"]) == pytest.approx(doc["metrics"]["J"], rel=1e-5)
     assert "3 Hz:" in res.stderr  # progress lines
+    # --mass-scale: the file's J is the cost of its coefficients on the scaled plant, not on the default one
+    plant, task = default_plant(), default_task().replace(frequency=3.0, amplitude=0.2)
+    scaled = task.simulate(plant.with_mass_scale(0.8), excitation)
+    assert task.cost(scaled.effort, scaled.tracking) == pytest.approx(doc["metrics"]["J"], rel=1e-9)
+    default = task.simulate(plant, excitation)
+    assert task.cost(default.effort, default.tracking) > 1.1 * doc["metrics"]["J"]
+    # --seed: the same solve in process gives these coefficients with seed 2 only
+    settings = SolveSettings.quick()
+    for seed, same in ((2, True), (0, False)):
+        solved = optimize(plant.with_mass_scale(0.8), task, settings=dataclasses.replace(settings, seed=seed))
+        assert np.array_equal(solved.excitation.extensor, excitation.extensor) == same, seed
 
 
 @pytest.mark.parametrize("args, field", [

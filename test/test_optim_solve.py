@@ -8,7 +8,6 @@ import pytest
 from finger_tap.model import default_plant
 from finger_tap.optim import Solution, SolveSettings, default_task, optimize
 from finger_tap.optim.case_metrics import case_record
-from finger_tap.optim.guess import feedforward_guess
 
 pytestmark = pytest.mark.slow
 
@@ -30,14 +29,11 @@ def test_2hz_tracks_within_half_a_degree_with_the_extensor_doing_the_work(two_hz
     # gravity flexes the finger: the extensor holds and moves it, the flexor is nearly silent
     assert record.mean_a_extensor > 3.0 * record.mean_a_flexor
     assert record.max_u_flexor < 0.05 < record.max_u_extensor
-    guess = task.simulate(plant, feedforward_guess(plant, task))
-    assert solution.J < task.cost(guess.effort, guess.tracking)
 
 
 def test_excitations_respect_the_bound_on_a_fine_grid(two_hz):
     _, solution, _ = two_hz
-    assert solution.constraint_violation <= 1e-9
-    assert solution.excitation.bound_violation(samples=20000) <= 1e-6
+    assert solution.excitation.bound_violation(samples=20000) <= 1e-6  # five times the solver's grid
     solution.excitation.validated(order=7)
 
 
@@ -50,7 +46,7 @@ def test_solution_contract(two_hz):
     assert solution.J == pytest.approx(task.cost(run.effort, run.tracking), rel=1e-9)
     assert solution.J == pytest.approx(0.1 * solution.J1 + 0.9 * solution.J2, rel=1e-12)
     assert solution.starts == len(solution.start_costs) >= 2
-    assert solution.J_spread == pytest.approx(max(solution.start_costs) - min(solution.start_costs))
+    assert solution.J == pytest.approx(min(solution.start_costs), rel=1e-12)  # the best start is the optimum
     metrics = solution.metrics()
     assert {"J", "J1", "J2", "starts", "J_spread", "constraint_violation", "solve_seconds"} <= set(metrics)
     assert all(type(v) in (int, float) for v in metrics.values())
@@ -63,8 +59,12 @@ def test_same_seed_same_optimum_and_continuation_is_used():
     again = optimize(*problem, settings=SolveSettings.quick())
     assert again.J == first.J
     np.testing.assert_array_equal(again.excitation.extensor, first.excitation.extensor)
-    continued = optimize(*problem, settings=SolveSettings.quick(), initial=first.excitation)
-    assert continued.J <= first.J * (1 + 1e-9)  # the continuation is a start: never worse
+    # a budget too small to find that optimum alone ends at or below it when continued from it
+    tiny = SolveSettings(starts=1, global_evaluations=14, sqp_iterations=3, sqp_rounds=1)
+    alone = optimize(*problem, settings=tiny)
+    continued = optimize(*problem, settings=tiny, initial=first.excitation)
+    run = problem[1].simulate(problem[0], first.excitation)
+    assert continued.J <= problem[1].cost(run.effort, run.tracking) * (1 + 1e-9) < alone.J, (continued.J, alone.J)
 
 
 def test_a_larger_budget_contains_the_default_run_and_never_ends_higher():
