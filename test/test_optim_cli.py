@@ -28,7 +28,7 @@ def test_optimize_writes_a_coefficient_file_with_metrics(tmp_path):
     excitation = load_coefficients(out, order=7)
     assert excitation.frequency == 3.0 and excitation.amplitude == 0.2
     doc = yaml.safe_load(out.read_text())
-    assert excitation.bound_violation(samples=20000) <= 1e-6  # the bound, on a grid five times the solver's
+    assert excitation.bound_violation(samples=20000) <= 1e-6  # the bound, on 20000 samples, not the repair's own 1500
     printed = dict(line.split(": ", 1) for line in res.stdout.splitlines() if ": " in line and "->" not in line)
     assert float(printed["J"]) == pytest.approx(doc["metrics"]["J"], rel=1e-5)
     assert "3 Hz:" in res.stderr  # progress lines

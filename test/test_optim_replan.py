@@ -8,6 +8,7 @@ import pytest
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation, Reference, State, default_plant, load_coefficients, simulate
+from finger_tap.model.excitation import BOUND_TOLERANCE
 from finger_tap.optim import default_task
 from finger_tap.optim.global_search import shaped
 from finger_tap.optim.replan import Plan, ReplanSettings, replan
@@ -46,7 +47,7 @@ def test_a_generous_deadline_improves_on_the_previous_plan_and_is_reproducible(p
                                                rel=1e-12)
     assert plan.J == pytest.approx(_simulated_cost(plant, task, plan.excitation, start, T0, task.period), rel=1e-12)
     assert plan.J == pytest.approx(task.cost(plan.J1, plan.J2), rel=1e-12)
-    assert plan.constraint_violation <= 1e-9 and plan.excitation.bound_violation(samples=20000) <= 1e-6
+    assert plan.excitation.bound_violation(samples=20000) <= 1e-6
     assert plan.horizon == pytest.approx(task.period) and plan.start_time == T0
     again = replan(plant, task, previous, start, 30.0, start_time=T0)
     np.testing.assert_array_equal(again.excitation.linear, plan.excitation.linear)
@@ -58,7 +59,8 @@ def test_any_deadline_returns_a_feasible_plan_no_worse_than_the_previous(problem
         plan = replan(plant, task, previous, start, deadline, start_time=T0,
                       settings=ReplanSettings(iterations=10))
         assert plan.J <= plan.previous_cost
-        assert plan.constraint_violation <= 1e-9
+        # 20000 samples, not the repair's own 1500 (which reports 0 where the previous set passes the bound by 1.7e-6)
+        assert plan.excitation.bound_violation(samples=20000) <= BOUND_TOLERANCE
 
 
 def test_a_new_frequency_reuses_the_shape_and_longer_horizons(problem):

@@ -33,7 +33,7 @@ def test_2hz_tracks_within_half_a_degree_with_the_extensor_doing_the_work(two_hz
 
 def test_excitations_respect_the_bound_on_a_fine_grid(two_hz):
     _, solution, _ = two_hz
-    assert solution.excitation.bound_violation(samples=20000) <= 1e-6  # five times the solver's grid
+    assert solution.excitation.bound_violation(samples=20000) <= 1e-6  # 20000 samples, not the repair's own 1500
     solution.excitation.validated(order=7)
 
 

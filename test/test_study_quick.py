@@ -7,7 +7,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from finger_tap.model import Excitation
 
 pytestmark = pytest.mark.slow
 
@@ -24,7 +27,9 @@ def test_quick_study_end_to_end(tmp_path):
     assert [r["frequency"] for r in doc["sweep"]] == [2.0, 4.0, 6.0, 7.0]
     two = doc["sweep"][0]
     assert two["rms_error_deg"] < 0.5 and two["mean_a_extensor"] > 3 * two["mean_a_flexor"]
-    assert all(r["constraint_violation"] <= 1e-9 for g in ("sweep", "small_amplitude") for r in doc[g])
+    for r in (r for g in ("sweep", "small_amplitude") for r in doc[g]):
+        exc = Excitation(r["frequency"], np.array(r["coefficients"]["flexor"]), np.array(r["coefficients"]["extensor"]))
+        assert exc.bound_violation(samples=20000) <= 1e-6, r["frequency"]  # not the repair's own 1500 samples
     # the Fourier-against-free comparison: free optima at the sweep's frequencies, orders 5 and 9 at 6 Hz
     part = doc["parametrization"]
     assert [r["frequency"] for r in part["free"]] == [2.0, 4.0, 6.0, 7.0]
