@@ -38,8 +38,13 @@ def properties(*names: str) -> tuple[str, ...]:
 MODULES = {
     "muscle": ("finger_tap/model/muscle.py", ("test/test_muscle.py", *properties(
         "tendon_force_never_falls_and_its_slope_bounds_each_step", "fibre_velocity_rises_with_force_continuously",
-        "fibre_velocity_has_the_sign_of_force_above_isometric"))),
-    "dynamics": ("finger_tap/model/dynamics.py", ("test/test_dynamics.py",)),
+        "fibre_velocity_has_the_sign_of_force_above_isometric"), *(f"test/test_sensitivity.py::test_{t}" for t in (
+            "clamp_slope_is_the_branch_taken", "active_force_length_slope", "fiber_velocity_partials",
+            "fiber_velocity_partials_at_isometric_are_the_shortening_branch", "activation_rate_partials",
+            "contraction_partials", "static_fiber_length_slope_by_implicit_function_theorem",
+            "derivative_partials_are_the_state_jacobian")))),
+    "dynamics": ("finger_tap/model/dynamics.py", ("test/test_dynamics.py",
+                                                  "test/test_sensitivity.py::test_derivative_partials_are_the_state_jacobian")),
     "excitation": ("finger_tap/model/excitation.py", ("test/test_excitation.py",
                                                       *properties("the_paper_and_linear_forms_are_one_series"))),
     "criteria": ("finger_tap/optim/criteria.py", ("test/test_optim_criteria.py", "test/test_optim_report.py")),
@@ -95,7 +100,7 @@ def tally(session: Path) -> tuple[Counter, list[str]]:
                 survivors.append(f"### {m.module_path}:{m.start_pos[0]} {m.operator_name}\n\n```diff\n"
                                  f"{result.diff}\n```\n")
             else:
-                counts[str(result.test_outcome or result.worker_outcome)] += 1
+                counts[(result.test_outcome or result.worker_outcome).value] += 1
     return counts, survivors
 
 
