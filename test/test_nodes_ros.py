@@ -19,7 +19,8 @@ from std_srvs.srv import Trigger
 
 from finger_tap import contract
 from finger_tap.commands.bringup import node_processes
-from finger_tap.model import load_coefficients
+from finger_tap.model import default_plant, load_coefficients
+from finger_tap.optim import default_task
 from finger_tap.ros.observer import Observer
 from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 from finger_tap.ros.qos import offered
@@ -138,10 +139,18 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
     assert abs(before - 6.0) < 0.2 and abs(after - 5.0) < 0.2, (before, after)
     assert load_coefficients(tmp_path / "coefficients.yaml").frequency == 5.0
     assert any(p.excitation.frequency == 6.0 for _, p in observer.schedule)  # the set the motion started with
-    # the live cost, from the streams the optimizer takes on its own timer (open loop drifts: J2 is not small)
+    # the live cost, from the streams the optimizer takes on its own timer (open loop drifts: J2 is not small); a
+    # fresh one, over the last 3 cycles of the 5 Hz set, well past its activation transient
+    observer.cost = None
     assert observer.spin_until(lambda: observer.cost is not None, 30), "no tracking_cost"
     j1, j2, j = observer.cost
-    assert 0.0 < j2 and 2e-4 <= j1 < 2.0 and j == pytest.approx(0.1 * j1 + 0.9 * j2), observer.cost
+    assert 0.0 < j2 and j == pytest.approx(0.1 * j1 + 0.9 * j2), observer.cost
+    # activation dynamics is driven by u alone: J1 is the offline J1 of the set's periodic activations
+    five = load_coefficients(tmp_path / "coefficients.yaml")
+    task = default_task().matching(five)
+    offline = task.simulate(default_plant(), five, t_end=10 / 5.0)
+    last = offline.t >= offline.t[-1] - 3 / 5.0
+    assert j1 == pytest.approx(float(np.mean(np.sum(offline.activation[last] ** 2, axis=1))), rel=0.02), j1
     assert all(status == 0 for status in group.stop(signal.SIGINT).values())
 
 

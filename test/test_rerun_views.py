@@ -67,6 +67,19 @@ def rows_per_entity(rrd: Path) -> Counter[str]:
     return rows
 
 
+def scalars(rrd: Path, entity: str) -> np.ndarray:
+    """The values logged on ``entity`` at a time (the Scalars; not the static series styles), in logging order,
+    read back from ``rerun rrd print -vvv``."""
+    values: list[float] = []
+    inside = False
+    for line in rerun("rrd", "print", "-vvv", str(rrd)).splitlines():
+        if line.startswith("Chunk("):
+            inside = line.rstrip().endswith(f"- {entity} -")
+        elif inside and (m := re.search(r"┆[^┆\[]+┆ \[([-+\d.eE]+)\]\s+[│┆]", line)):  # a time, then the value
+            values.append(float(m.group(1)))
+    return np.array(values)
+
+
 def finger_tap(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "finger_tap.cli", *args], capture_output=True, text=True,
                           timeout=300, env=os.environ)
@@ -91,6 +104,11 @@ def test_replay_save_verifies_and_holds_every_sample(bag_path, tmp_path):
                    "/plots/force/flexor", "/plots/fiber_velocity/extensor", "/finger/segment", "/finger/flexor"):
         assert rows[entity] == samples, entity
     assert rows["/plots/cost/J"] == 21
+    # the values are the recorded samples' (the bag holds this offline simulation)
+    traj, task = trajectory(rate=1000.0, duration=2.0)
+    np.testing.assert_allclose(scalars(rrd, "/plots/angle/theta"), traj.theta, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(scalars(rrd, "/plots/flexor/a"), traj.activation[:, 0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(scalars(rrd, "/plots/cost/J")[-1], running_cost(traj, task)[-1][2], rtol=1e-6)
 
 
 def test_simulate_rrd_verifies(tmp_path):
@@ -99,7 +117,8 @@ def test_simulate_rrd_verifies(tmp_path):
                         "--out", str(tmp_path / "sim.csv"), "--rrd", str(rrd))
     assert result.returncode == 0, result.stderr
     verify(rrd)
-    assert rows_per_entity(rrd)["/plots/angle/theta"] == len((tmp_path / "sim.csv").read_text().splitlines()) - 1
+    theta = np.loadtxt(tmp_path / "sim.csv", delimiter=",", skiprows=1, usecols=1)  # rad, as plotted
+    np.testing.assert_allclose(scalars(rrd, "/plots/angle/theta"), theta, rtol=1e-9, atol=1e-9)
 
 
 def test_replay_of_a_killed_recording(bag_path, tmp_path):
@@ -124,7 +143,8 @@ def test_rerun_mcap_convert_gives_joint_state_scalars(bag_path, tmp_path):
     verify(rrd)
     printed = rerun("rrd", "print", str(rrd))
     assert re.search(r"- /joint_states/position - data columns: \[Scalars:scalars", printed)
-    assert rows_per_entity(rrd)["/joint_states/position"] == 2001
+    theta = trajectory(rate=1000.0, duration=2.0)[0].theta
+    np.testing.assert_array_equal(scalars(rrd, "/joint_states/position"), theta)  # rad, as published
 
 
 def test_live_stream_batches_equal_one_replay(bag_path, tmp_path):
@@ -146,9 +166,9 @@ def test_live_stream_batches_equal_one_replay(bag_path, tmp_path):
     rrd = tmp_path / "live.rrd"
     rrd.write_bytes(memory.drain_as_bytes())
     verify(rrd)
-    rows = rows_per_entity(rrd)
     whole = run_from_topics(bag.topics)
-    assert rows["/plots/angle/theta"] == whole.t.size and rows["/plots/flexor/a"] == whole.t_muscle.size
+    np.testing.assert_array_equal(scalars(rrd, "/plots/angle/theta"), whole.theta)
+    assert scalars(rrd, "/plots/flexor/a").size == whole.t_muscle.size
 
 
 def free_port() -> int:
