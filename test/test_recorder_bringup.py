@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from fixtures.rosbags_check import check_recording
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -18,6 +19,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from test_recorder import ros_environment
+
+from finger_tap import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,6 +59,16 @@ def test_recorded_bringup_matches_an_independent_subscriber(tmp_path, monkeypatc
     assert result.returncode == 0, result.stdout + result.stderr
     assert "recorder: " in result.stdout and "exit status: recorder 0" in result.stdout, result.stdout
     check_recording(path)
+    # each topic's offered QoS is what its publishing node offers: the contract's, not a default (DDS discovery
+    # carries reliability and durability, not history and depth: rosbag2 too writes those as unknown, 0)
+    with open(path, "rb") as f:
+        offers = {c.topic: yaml.safe_load(c.metadata["offered_qos_profiles"]) or []
+                  for c in make_reader(f).get_summary().channels.values()}
+    assert {"/excitation_schedule", "/robot_description", "/joint_states"} <= set(offers), offers
+    for topic, profiles in offers.items():
+        qos = contract.BY_BASE[topic.lstrip("/")].qos
+        assert profiles and all((p["reliability"], p["durability"]) == (qos.reliability, qos.durability)
+                                for p in profiles), (topic, profiles)
     with open(path, "rb") as f:
         recorded = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec): (m.position[0], m.velocity[0], m.effort[0])
                     for _, c, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
