@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -15,7 +18,6 @@ from finger_tap.model import State, load_coefficients
 from finger_tap.ros.messages import (
     ExcitationStream,
     MessageError,
-    Rejections,
     StampOrder,
     coefficients_message,
     cost_message,
@@ -35,13 +37,18 @@ from finger_tap.ros.messages import (
 COEFFICIENTS = "config/coefficients_6hz.yaml"
 
 
-class FakeLogger:
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, dict]] = []
-
-    def warning(self, message: str, **kwargs: object) -> bool:
-        self.lines.append((message, kwargs))
-        return True
+#: Rejections on rclpy's own logger, in a process of its own: a burst of 3 on one topic, a pause, one on another.
+THROTTLED = """
+import sys, time
+from rclpy.logging import get_logger
+from finger_tap.ros.messages import MessageError, Rejections
+rejections = Rejections(get_logger("throttle_test"), throttle=float(sys.argv[1]))
+for _ in range(3):
+    rejections.reject("muscle_excitation", MessageError("x"))
+time.sleep(float(sys.argv[2]))
+rejections.reject("joint_states", MessageError("y"))
+print(rejections.summary())
+"""
 
 
 def test_excitation_round_trip_and_layout():
@@ -122,15 +129,18 @@ def test_joint_state_stamps_and_order():
         order.check(9)
 
 
-def test_rejections_count_per_topic_and_throttle():
-    logger = FakeLogger()
-    rejections = Rejections(logger, throttle=2.0)
-    for _ in range(3):
-        rejections.reject("muscle_excitation", MessageError("x"))
-    rejections.reject("joint_states", MessageError("y"))
-    assert rejections.counts == {"muscle_excitation": 3, "joint_states": 1}
-    assert rejections.summary() == "rejected 4 messages (joint_states: 1, muscle_excitation: 3)"
-    assert all(kwargs == {"throttle_duration_sec": 2.0} for _, kwargs in logger.lines)
+@pytest.mark.parametrize("throttle, pause, logged", [
+    (30.0, 0.0, ["'muscle_excitation' (1 so far): x"]),  # one warning per 30 s
+    (2.0, 2.5, ["'muscle_excitation' (1 so far): x", "'joint_states' (1 so far): y"]),  # a pause longer than it
+])
+def test_rejections_count_every_message_and_log_at_most_one_warning_per_throttle_period(throttle, pause, logged):
+    out = subprocess.run([sys.executable, "-c", THROTTLED, str(throttle), str(pause)], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, "RCUTILS_COLORIZED_OUTPUT": "0"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "rejected 4 messages (joint_states: 1, muscle_excitation: 3)"
+    warnings = [line for line in out.stderr.splitlines() if "[throttle_test]" in line]
+    assert [w.split("rejected message on ", 1)[1] for w in warnings] == logged, out.stderr
+    assert all(w.startswith("[WARN]") for w in warnings)
 
 
 def test_excitation_stream_bytes_are_the_messages_rclpy_serializes():
