@@ -1,6 +1,10 @@
 """study.json: the schema of issue 3, atomic incremental writes, and resuming after an interruption."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -25,7 +29,8 @@ def tiny_plan():
 
 
 class Interrupt:
-    """A progress sink that raises KeyboardInterrupt (Ctrl-C) when the n-th case starts."""
+    """A progress sink that raises KeyboardInterrupt when the n-th case starts (the resume logic, in process; a
+    real Ctrl-C to a real study is :func:`test_ctrl_c_to_a_running_study_keeps_its_finished_cases`)."""
 
     def __init__(self, at_case: int):
         self.at_case = at_case
@@ -111,3 +116,53 @@ def test_study_file_round_trip(tmp_path):
     results.write(tmp_path / "study.json")
     again = StudyResults.read(tmp_path / "study.json")
     assert again == results
+
+
+def _study(out, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "study", "--quick", "--max-frequency", "2",
+                             "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _wait_for(proc: subprocess.Popen, done, timeout: float = 600) -> None:
+    deadline = time.monotonic() + timeout
+    while not done():  # polls a file, no fixed sleep
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
+    """SIGINT to a real ``finger-tap study`` while it solves its second case, then a rerun that resumes."""
+    path = tmp_path / "study.json"
+
+    def cases() -> list[dict]:
+        try:
+            doc = json.loads(path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):  # not written yet (writes are atomic: never half)
+            return []
+        return [r for g in GROUPS for r in doc.get(g, [])]
+
+    proc = _study(tmp_path)
+    try:
+        _wait_for(proc, lambda: len(cases()) >= 1)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (out, err)
+    assert f"interrupted: finished cases are in {path}; rerun to resume" in err and "Traceback" not in err, err
+    finished = cases()
+    assert [r["frequency"] for r in finished] == [2.0] and not (tmp_path / "study.json.tmp").exists(), out
+    # the rerun resumes: the finished case is kept as it was, the interrupted one solved again
+    proc = _study(tmp_path)
+    try:
+        _wait_for(proc, lambda: len(cases()) >= 2)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert out.splitlines()[0].startswith("resuming") and "1 of " in out.splitlines()[0], out
+    assert cases()[0] == finished[0]
