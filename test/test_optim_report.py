@@ -51,8 +51,9 @@ def study(sweep=None, small=None, mass_50=None, tension=None, response=(4.5, 4.0
                            ("specific_tension", tension)):
         for r in records:
             results.add(group, r)
-    results.frequency_response = [ResponseSummary(0.5, 0.5, (1.0,), (1.0,), (0.0,), *response),
-                                  ResponseSummary(0.3, 0.2, (1.0,), (1.0,), (0.0,), 6.0, 2.0)]
+    results.frequency_response = [ResponseSummary(0.5, 0.2, (1.0,), (1.0,), (0.0,), 6.0, 2.0),  # c as the paper's
+                                  ResponseSummary(0.5, 0.5, (1.0,), (1.0,), (0.0,), *response),
+                                  ResponseSummary(0.3, 0.5, (1.0,), (1.0,), (0.0,), 6.0, 2.0)]  # A as the paper's
     results.max_tapping_frequency = max_tapping_frequency(results.cases["sweep"], results.cases["small_amplitude"])
     return results
 
@@ -116,6 +117,16 @@ def test_a_limit_at_the_sweeps_end_is_only_a_lower_bound():
     never = rows(MAIN, 99.0, hinge_j2(MAIN, 6.5, 0.25, 0.75))
     assert verdict(report.claim_small_amplitude, study(sweep=never)) == UNDETERMINED
     assert verdict(report.claim_maximum_frequency, study(sweep=never)) == UNDETERMINED
+
+
+def test_a_criterion_at_the_sweeps_end_is_shown_as_a_lower_bound():
+    measured = report.claim_maximum_frequency(study(), PLANT).finding
+    assert "unsaturated_excitation: 6 Hz" in measured and ">= 6" not in measured
+    assert "tracking_error: >= 7.5 Hz" in measured  # 0.375 deg at 7.5 Hz, within 10 % of 0.31 rad
+    never = rows(MAIN, 99.0, hinge_j2(MAIN, 6.5, 0.25, 0.75))
+    assert "unsaturated_excitation: >= 7.5 Hz" in report.claim_maximum_frequency(study(sweep=never), PLANT).finding
+    small = report.claim_small_amplitude(study(), PLANT).finding  # saturates from 9 Hz, 0.45 deg > 10 % of A there
+    assert "unsaturated_excitation: 8.5 Hz" in small and "tracking_error: 8.5 Hz" in small
 
 
 def test_the_knee_claim_needs_frequencies_on_both_sides_of_saturation():
