@@ -67,3 +67,20 @@ def test_ros_distro_follows_the_environment(monkeypatch):
     assert ros_distro() == "rolling"
     monkeypatch.delenv("ROS_DISTRO")
     assert ros_distro() == "kilted"
+
+
+def test_the_default_offer_is_rmws_default_profile():
+    from rclpy.qos import QoSPresetProfiles
+
+    # rmw's services default is its default profile: keep_last 10, reliable, volatile
+    default, offer = QoSPresetProfiles.get_from_short_key("services_default"), QosOffer()
+    assert (offer.history, offer.depth, offer.reliability, offer.durability) == (
+        default.history.name.lower(), default.depth, default.reliability.name.lower(),
+        default.durability.name.lower())
+
+
+def test_the_text_is_laid_out_as_ros2_bag_record_writes_it():
+    """Keys in rosbag2's order (version first), QoS profiles as a block list: what `ros2 bag record` writes."""
+    assert qos_profiles_yaml([QosOffer()]).startswith("- history: keep_last\n  depth: 10\n  reliability: reliable\n")
+    assert summary().serialized().startswith("version: 9\nstorage_identifier: mcap\nduration:\n")
+    assert summary().metadata_yaml().startswith("rosbag2_bagfile_information:\n  version: 9\n")
