@@ -66,6 +66,19 @@ def test_validation_names_the_field(flexor, message):
     assert message in str(info.value)
 
 
+@pytest.mark.parametrize(("size", "accepted"), [(1, False), (2, False), (3, True), (14, False), (15, True)])
+def test_any_order_needs_an_odd_number_of_at_least_3_coefficients(size, accepted):
+    """Without a given order: 2K + 1 coefficients, K >= 1 (a constant alone is not a Fourier series here)."""
+    c = np.zeros(size)
+    c[0] = 1.0  # u = 0.5
+    exc = Excitation(2.0, c, c.copy())
+    if accepted:
+        assert exc.validated().order == (size - 1) // 2
+    else:
+        with pytest.raises(CoefficientError, match=r"an odd number \(2K \+ 1, at least 3\) of coefficients"):
+            exc.validated()
+
+
 def _constant(u: float) -> np.ndarray:
     """Paper-form coefficients of the constant excitation u (u = A0 / 2)."""
     c = np.zeros(15)
