@@ -102,6 +102,22 @@ def test_coefficients_round_trip_carries_frequency_amplitude_and_the_start_state
         decode_coefficients(msg, 7)
 
 
+def test_coefficients_typed_without_a_layout_are_told_apart_by_their_length():
+    """`ros2 topic pub` with an empty layout: 2 + 30 values are a set, 2 + 6 + 30 a set with its start state."""
+    exc = load_coefficients(COEFFICIENTS)
+    state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
+    for start in (None, state):
+        typed = Float64MultiArray(data=list(coefficients_message(exc, start).data))
+        back, back_start = decode_coefficients(typed, 7)
+        np.testing.assert_array_equal(back.flexor, exc.flexor)
+        assert (back_start is None) == (start is None)
+        if start is not None:
+            np.testing.assert_array_equal(back_start.array, state.array)
+    for size in (33, 31, 10, 6):  # odd, or too short for any order
+        with pytest.raises(MessageError, match=f"{size} values: not a coefficient set"):
+            decode_coefficients(Float64MultiArray(data=[6.0, 0.31] + [0.1] * (size - 2)))
+
+
 def test_schedule_round_trip():
     exc = load_coefficients(COEFFICIENTS)
     playback = Playback(exc, 1_700_000_000_123_456_789, 1_700_000_000_000_000_000, 1_000_000, 4321,
