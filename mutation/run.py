@@ -3,7 +3,8 @@
 Not part of CI (CPU heavy: a mutant costs a pytest start, 2 to 6 s). Each module runs in its own
 copy of the tracked files under build/mutation/<name>/ (cosmic-ray rewrites the module on disk),
 with numba's compiler off (``NUMBA_DISABLE_JIT=1``: a mutated module is never hidden behind a
-stale compiled cache of its callers, and the fast tests need no compilation). Operators that only
+stale compiled cache of its callers, and the fast tests need no compilation), except for the
+modules in :data:`COMPILED`, whose mutants each compile into an empty cache. Operators that only
 make float arithmetic raise are left out (mutation/operators.toml says which and why); ``--sample
 N`` keeps a seeded random N of each module's mutants. The survivors, with their diffs, go to
 build/mutation/survivors.md; the counts are printed.
@@ -43,7 +44,7 @@ MODULES = {
             "fiber_velocity_partials_at_isometric_are_the_shortening_branch", "activation_rate_partials",
             "contraction_partials", "static_fiber_length_slope_by_implicit_function_theorem",
             "derivative_partials_are_the_state_jacobian")))),
-    "dynamics": ("finger_tap/model/dynamics.py", ("test/test_dynamics.py",
+    "dynamics": ("finger_tap/model/dynamics.py", ("test/test_dynamics.py", "test/test_convergence.py",
                                                   "test/test_sensitivity.py::test_derivative_partials_are_the_state_jacobian")),
     "excitation": ("finger_tap/model/excitation.py", ("test/test_excitation.py",
                                                       *properties("the_paper_and_linear_forms_are_one_series"))),
@@ -54,7 +55,10 @@ MODULES = {
         "coefficients_round_trip"))),
     "bag_metadata": ("finger_tap/io/bag_metadata.py", ("test/test_mcap_bag.py", "test/test_bag_metadata.py")),
 }
-TIMEOUT_S = 120.0
+#: Modules whose tests simulate whole motions: compiled (pure Python would take minutes a mutant), each mutant
+#: with an empty numba cache of its own, so that no caller's cached machine code hides the mutant.
+COMPILED = {"dynamics"}
+TIMEOUT_S = 180.0
 
 
 def copy_tree(to: Path) -> None:
@@ -68,9 +72,12 @@ def copy_tree(to: Path) -> None:
             shutil.copy2(ROOT / name, to / name)
 
 
-def config(module: str, tests: tuple[str, ...]) -> str:
+def config(module: str, tests: tuple[str, ...], compiled: bool) -> str:
     """The cosmic-ray session config for ``module`` against ``tests`` (run from the tree's copy)."""
     command = f"{sys.executable} -m pytest -x -q -p no:cacheprovider {' '.join(tests)}"
+    if compiled:
+        command = (f"bash -c 'cache=$(mktemp -d); env -u NUMBA_DISABLE_JIT NUMBA_CACHE_DIR=$cache {command}; "
+                   "status=$?; rm -rf $cache; exit $status'")
     return (f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = {TIMEOUT_S}\nexcluded-modules = []\n'
             f'test-command = "{command}"\n\n[cosmic-ray.distributor]\nname = "local"\n')
 
@@ -108,7 +115,7 @@ def run(name: str, keep: int) -> tuple[Counter, list[str]]:
     module, tests = MODULES[name]
     tree = OUT / name
     copy_tree(tree)
-    (tree / "cosmic-ray.toml").write_text(config(module, tests))
+    (tree / "cosmic-ray.toml").write_text(config(module, tests, name in COMPILED))
     session = tree / "session.sqlite"
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "PYTHONDONTWRITEBYTECODE": "1"}
     subprocess.run([Path(sys.executable).parent / "cosmic-ray", "init", "cosmic-ray.toml", session.name],
