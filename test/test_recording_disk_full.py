@@ -4,7 +4,7 @@ Policy: the recorder finalizes the recording with everything it received, prints
 leaves the graph and exits with status 1; the bring-up then stops the other nodes cleanly (each
 exits 0) and still prints its live-versus-offline summary. Checked: the exit statuses, one error
 line and no traceback in any log, the recording read whole by rosbags with its own metadata saying
-it stopped early, and the motion still within 0.5 deg of the offline simulation.
+it stopped early, and the motion still within ``AGREEMENT_LIMIT`` (0.1 deg) of the offline simulation.
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import yaml
 from fixtures.rosbags_check import check_recording
 from fixtures.small_disk import small_tmpfs
 from test_recorder import ros_environment
+
+from finger_tap.commands.bringup import AGREEMENT_LIMIT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +45,7 @@ def test_disk_full_stops_the_recorder_cleanly_and_keeps_the_recording(tmp_path):
         assert len(errors) == 1 and re.match(r"recorder: error: \[Errno 28\] No space left on device: recording "
                                              r"stopped at \d+ bytes with \d+ messages .* is finalized$", errors[0]), \
             errors
-        assert re.search(r"live vs offline .*\(within 0\.5 deg\)", out), out
+        assert re.search(rf"live vs offline .*\(within {AGREEMENT_LIMIT:g} deg\)", out), out
         counts = check_recording(record)
         meta = yaml.safe_load((record / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         assert meta["custom_data"]["finger_tap.stopped_early"].startswith("No space left on device")
