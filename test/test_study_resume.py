@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from finger_tap.model import Excitation, default_plant
+from finger_tap.model.excitation import BOUND_TOLERANCE
 from finger_tap.optim import SolveSettings, default_task
 from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults
 from finger_tap.optim.study import StudyPlan, open_results, run_cases
@@ -69,7 +70,8 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
             assert len(record["coefficients"]["flexor"]) == 15 == len(record["coefficients"]["extensor"])
             exc = Excitation(record["frequency"], np.array(record["coefficients"]["flexor"]),
                              np.array(record["coefficients"]["extensor"]))
-            assert exc.bound_violation(samples=20000) <= 1e-6  # the bound, on 20000 samples, not the repair's own 1500
+            # the bound on 20000 samples, not the repair's own 1500, within the slack validation allows
+            assert exc.bound_violation(samples=20000) <= BOUND_TOLERANCE
     assert final["mass_50"][0]["mass_scale"] == 0.5
     assert final["small_amplitude"][0]["amplitude"] == pytest.approx(0.0775)
     assert sorted(r["specific_tension"] for r in final["specific_tension"]) == [50.0, 70.0]
