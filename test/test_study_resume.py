@@ -1,10 +1,16 @@
 """study.json: the schema of issue 3, atomic incremental writes, and resuming after an interruption."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
+import numpy as np
 import pytest
 
-from finger_tap.model import default_plant
+from finger_tap.model import Excitation, default_plant
+from finger_tap.model.excitation import BOUND_TOLERANCE
 from finger_tap.optim import SolveSettings, default_task
 from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults
 from finger_tap.optim.study import StudyPlan, open_results, run_cases
@@ -24,7 +30,8 @@ def tiny_plan():
 
 
 class Interrupt:
-    """A progress sink that raises KeyboardInterrupt (Ctrl-C) when the n-th case starts."""
+    """A progress sink that raises KeyboardInterrupt when the n-th case starts (the resume logic, in process; a
+    real Ctrl-C to a real study is :func:`test_ctrl_c_to_a_running_study_keeps_its_finished_cases`)."""
 
     def __init__(self, at_case: int):
         self.at_case = at_case
@@ -61,7 +68,10 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
         for record in final[group]:
             assert set(record) == RECORD_KEYS
             assert len(record["coefficients"]["flexor"]) == 15 == len(record["coefficients"]["extensor"])
-            assert record["constraint_violation"] <= 1e-9
+            exc = Excitation(record["frequency"], np.array(record["coefficients"]["flexor"]),
+                             np.array(record["coefficients"]["extensor"]))
+            # the bound on 20000 samples, not the repair's own 1500, within the slack validation allows
+            assert exc.bound_violation(samples=20000) <= BOUND_TOLERANCE
     assert final["mass_50"][0]["mass_scale"] == 0.5
     assert final["small_amplitude"][0]["amplitude"] == pytest.approx(0.0775)
     assert sorted(r["specific_tension"] for r in final["specific_tension"]) == [50.0, 70.0]
@@ -73,7 +83,7 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
     assert {"unsaturated_excitation", "tracking_error", "j2_knee"} <= set(criteria)
     assert all({"definition", "value"} <= set(v) for v in criteria.values())
     report = (tmp_path / "REPORT.md").read_text()
-    assert "| claim | paper | finger_tap | verdict |" in report
+    assert "| claim | paper | finger_tap | rule | verdict |" in report
     for png in ("fig2_3Hz.png", "fig4_costs.png", "fig5_frequency_response.png", "fig6_force_length_velocity.png"):
         assert (tmp_path / png).stat().st_size > 10_000 and f"({png})" in report
 
@@ -108,3 +118,53 @@ def test_study_file_round_trip(tmp_path):
     results.write(tmp_path / "study.json")
     again = StudyResults.read(tmp_path / "study.json")
     assert again == results
+
+
+def _study(out, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "study", "--quick", "--max-frequency", "2",
+                             "--out", str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _wait_for(proc: subprocess.Popen, done, timeout: float = 600) -> None:
+    deadline = time.monotonic() + timeout
+    while not done():  # polls a file, no fixed sleep
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
+    """SIGINT to a real ``finger-tap study`` while it solves its second case, then a rerun that resumes."""
+    path = tmp_path / "study.json"
+
+    def cases() -> list[dict]:
+        try:
+            doc = json.loads(path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):  # not written yet (writes are atomic: never half)
+            return []
+        return [r for g in GROUPS for r in doc.get(g, [])]
+
+    proc = _study(tmp_path)
+    try:
+        _wait_for(proc, lambda: len(cases()) >= 1)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (out, err)
+    assert f"interrupted: finished cases are in {path}; rerun to resume" in err and "Traceback" not in err, err
+    finished = cases()
+    assert [r["frequency"] for r in finished] == [2.0] and not (tmp_path / "study.json.tmp").exists(), out
+    # the rerun resumes: the finished case is kept as it was, the interrupted one solved again
+    proc = _study(tmp_path)
+    try:
+        _wait_for(proc, lambda: len(cases()) >= 2)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert out.splitlines()[0].startswith("resuming") and "1 of " in out.splitlines()[0], out
+    assert cases()[0] == finished[0]
