@@ -2,13 +2,16 @@
 
 With ``--free``, the excitations are free functions of time (direct collocation,
 :mod:`finger_tap.optim.free_control`) and the file is an excitation table
-(:mod:`finger_tap.model.table_excitation`); ``--periodic`` then solves for one steady cycle.
+(:mod:`finger_tap.model.table_excitation`). ``--periodic`` solves for one steady cycle: with the Fourier
+series, the 30 coefficients and the cycle's start state (:mod:`finger_tap.optim.periodic`), written into
+the coefficient file as its ``start``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -37,14 +40,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--free", action="store_true",
                    help="excitations free in time (direct collocation); writes an excitation table")
     p.add_argument("--periodic", action="store_true",
-                   help="with --free: one steady cycle (all states equal at 0 and one period, start free)")
+                   help="one steady cycle: all six states equal at 0 and one period, the start free (with the "
+                   "Fourier series it is written into the coefficient file as 'start')")
     p.add_argument("--out", required=True, metavar="C.yaml",
                    help="coefficient file (or, with --free, excitation table) to write")
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.periodic and not args.free:
-        raise InputError("--periodic needs --free (the Fourier solve is over the task's cycles from its start)")
     if args.free and args.seed is not None:
         raise InputError("--seed applies to the Fourier solve's global search, not to --free")
     plant, task = problem_from(args)
@@ -64,6 +66,14 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.optim import SolveSettings, optimize
 
     settings = dataclasses.replace(SolveSettings.quick() if args.quick else SolveSettings(), seed=seed)
+    if args.periodic:
+        from finger_tap.optim.periodic import PeriodicSettings, optimize_periodic
+
+        budget = PeriodicSettings.quick() if args.quick else PeriodicSettings()
+        periodic = optimize_periodic(plant, task, settings=dataclasses.replace(budget, solve=settings),
+                                     progress=_progress)
+        return _write(out, "coefficients", functools.partial(save_coefficients, start=periodic.start),
+                      periodic.excitation, periodic.metrics())
     solution = optimize(plant, task, settings=settings, progress=_progress)
     return _write(out, "coefficients", save_coefficients, solution.excitation, solution.metrics())
 

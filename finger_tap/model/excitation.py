@@ -20,8 +20,9 @@ import numpy as np
 import yaml
 from numba import njit
 
-from finger_tap.contract import MUSCLES
+from finger_tap.contract import MUSCLES, STATE_NAMES
 from finger_tap.errors import InputError
+from finger_tap.model.state import STATE_RANGES, STATE_UNITS, State
 from finger_tap.model.yaml_file import finite_number, is_number, read_yaml
 
 #: Samples per period used to check 0 <= u <= 1 "anywhere on the period".
@@ -144,7 +145,7 @@ def excitation_from_mapping(doc: Any, order: int | None = None, source: str = "c
     """Validated :class:`Excitation` from a coefficient-file mapping (MODEL.md section 9)."""
     if not isinstance(doc, Mapping):
         raise CoefficientError(f"{source}: expected a mapping with frequency, flexor, extensor")
-    allowed = {"frequency", "flexor", "extensor", "amplitude", "metrics"}
+    allowed = {"frequency", "flexor", "extensor", "amplitude", "metrics", "start"}
     unknown = sorted(set(doc) - allowed)
     if unknown:
         raise CoefficientError(f"{source}: unknown key '{unknown[0]}' (accepted: {', '.join(sorted(allowed))})")
@@ -160,21 +161,53 @@ def excitation_from_mapping(doc: Any, order: int | None = None, source: str = "c
         if not isinstance(values, list) or not all(is_number(v) for v in values):
             raise CoefficientError(f"{source}: '{name}' must be a list of numbers, got {values!r}")
         arrays[name] = np.asarray(values, dtype=float)
+    start_from_mapping(doc, source)  # a malformed start makes the file invalid for every reader
     return Excitation(frequency, arrays["flexor"], arrays["extensor"], amplitude).validated(order, source)
+
+
+def start_from_mapping(doc: Mapping[str, Any], source: str = "coefficients") -> State | None:
+    """The optional ``start`` of a coefficient file: the state at phase 0 (a periodic optimum's), or None.
+
+    ``start`` maps each of :data:`~finger_tap.contract.STATE_NAMES` to a number in its
+    :data:`~finger_tap.model.state.STATE_RANGES` (SI units).
+    """
+    start = doc.get("start")
+    if start is None:
+        return None
+    if not isinstance(start, Mapping) or set(start) != set(STATE_NAMES):
+        got = sorted(start) if isinstance(start, Mapping) else repr(start)
+        raise CoefficientError(f"{source}: 'start' must map each of {', '.join(STATE_NAMES)} to a number, got {got}")
+    values = []
+    for name, (low, high), unit in zip(STATE_NAMES, STATE_RANGES, STATE_UNITS, strict=True):
+        value = finite_number(start[name], f"{source}: 'start.{name}'", CoefficientError)
+        if not low <= value <= high:
+            raise CoefficientError(f"{source}: 'start.{name}' must be in [{low:.4g}, {high:.4g}] {unit}".rstrip()
+                                   + f", got {value!r}")
+        values.append(value)
+    return State(np.array(values))
 
 
 def load_coefficients(path: str | Path, order: int | None = None) -> Excitation:
     """Read and validate a coefficient YAML file (paper form)."""
-    return excitation_from_mapping(read_yaml(path, "coefficient file", CoefficientError), order, str(path))
+    return read_coefficient_file(path, order)[0]
 
 
-def save_coefficients(path: str | Path, excitation: Excitation, metrics: Mapping[str, Any] | None = None) -> None:
-    """Write a coefficient YAML file (paper form), with optional solve metrics."""
+def read_coefficient_file(path: str | Path, order: int | None = None) -> tuple[Excitation, State | None]:
+    """The validated set of a coefficient file and its optional start state (:func:`start_from_mapping`)."""
+    doc = read_yaml(path, "coefficient file", CoefficientError)
+    return excitation_from_mapping(doc, order, str(path)), start_from_mapping(doc, str(path))
+
+
+def save_coefficients(path: str | Path, excitation: Excitation, metrics: Mapping[str, Any] | None = None,
+                      start: State | None = None) -> None:
+    """Write a coefficient YAML file (paper form), with optional solve metrics and start state at phase 0."""
     doc: dict[str, Any] = {"frequency": float(excitation.frequency)}
     if excitation.amplitude is not None:
         doc["amplitude"] = float(excitation.amplitude)
     doc["flexor"] = [float(v) for v in excitation.flexor]
     doc["extensor"] = [float(v) for v in excitation.extensor]
+    if start is not None:
+        doc["start"] = start.as_dict()
     if metrics:
         doc["metrics"] = dict(metrics)
     Path(path).write_text(

@@ -9,6 +9,7 @@ start (on its desired motion) is :meth:`finger_tap.optim.task.Task.start_state`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,6 +23,9 @@ from finger_tap.model.plant import Plant
 
 #: Units of the state entries, in storage order.
 STATE_UNITS = ("rad", "rad/s", "", "", "m", "m")
+#: Accepted range of each entry of a start state given by a user (a file, the command line), in storage order:
+#: the MCP angle and velocity about ten times what tapping reaches, activations and fibre lengths physical.
+STATE_RANGES = ((-math.pi / 2, math.pi / 2), (-100.0, 100.0), (0.0, 1.0), (0.0, 1.0), (1e-3, 1.0), (1e-3, 1.0))
 THETA, OMEGA, A_FLEXOR, A_EXTENSOR, LCE_FLEXOR, LCE_EXTENSOR = range(6)
 SIZE = len(STATE_NAMES)
 

@@ -33,7 +33,8 @@ import numpy as np
 import yaml
 
 from finger_tap.errors import InputError
-from finger_tap.model.excitation import CoefficientError, Excitation, excitation_from_mapping
+from finger_tap.model.excitation import CoefficientError, Excitation, excitation_from_mapping, start_from_mapping
+from finger_tap.model.state import State
 from finger_tap.model.yaml_file import finite_number, is_number, read_yaml
 
 COLUMNS = ("t", "u_flexor", "u_extensor")
@@ -182,7 +183,13 @@ def load_excitation(path: str | Path, order: int | None = None) -> Excitation | 
 
     ``order`` is the Fourier order a coefficient file must have (None: any).
     """
+    return read_excitation_file(path, order)[0]
+
+
+def read_excitation_file(path: str | Path, order: int | None = None
+                         ) -> tuple[Excitation | TableExcitation, State | None]:
+    """:func:`load_excitation`, with a coefficient file's optional start state at phase 0 (a table has none)."""
     doc = read_yaml(path, "coefficient file", CoefficientError)  # as --coefficients names either file
     if is_table_document(doc):
-        return table_from_mapping(doc, str(path))
-    return excitation_from_mapping(doc, order, str(path))
+        return table_from_mapping(doc, str(path)), None
+    return excitation_from_mapping(doc, order, str(path)), start_from_mapping(doc, str(path))

@@ -23,7 +23,8 @@ from std_msgs.msg import Float64MultiArray
 from finger_tap import contract
 from finger_tap.errors import InputError
 from finger_tap.loop.playback import NS, Player
-from finger_tap.model import Excitation, load_coefficients
+from finger_tap.model import Excitation
+from finger_tap.model.excitation import read_coefficient_file
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.ros.messages import ExcitationStream, JointStream, MessageError, decode_coefficients, schedule_message
@@ -44,8 +45,8 @@ class ExcitationGenerator(FingerTapNode):
         rate = self.declare_rate("rate", 1000.0, "muscle_excitation samples per second")
         desired_rate = self.declare_rate("desired_rate", rate, "desired_joint_states samples per second; rate / "
                                          "desired_rate must be a whole number")
-        path = self.declare("coefficients_file", "", "coefficient YAML (paper form) to start with; '' waits for "
-                            "excitation_coefficients")
+        path = self.declare("coefficients_file", "", "coefficient YAML (paper form) to start with, and its start "
+                            "state if it names one (a periodic optimum); '' waits for excitation_coefficients")
         self.recorder = RecorderLink(self)
         self.parameters_done()
         every = round(rate / desired_rate)
@@ -65,8 +66,9 @@ class ExcitationGenerator(FingerTapNode):
         self._excitations = ExcitationStream()
         self._desired = JointStream()
         if path:
-            self.player.play(load_coefficients(path, self.order))
-            self.get_logger().info(f"coefficients from {path}")
+            excitation, start = read_coefficient_file(path, self.order)
+            self.player.play(excitation, start)
+            self.get_logger().info(f"coefficients from {path}" + (" with its start state" if start is not None else ""))
         self.create_subscription(Float64MultiArray, contract.EXCITATION_COEFFICIENTS.name, self.on_coefficients,
                                  offered(contract.EXCITATION_COEFFICIENTS))
         self.sim_time = bool(self.get_parameter("use_sim_time").value)

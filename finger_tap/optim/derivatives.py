@@ -128,15 +128,21 @@ class TaskDerivatives:
             gradient_start=mu * lam[:, 0] + (1.0 - mu) * lam[:, 1], end_state=states[-1].copy(),
         )
 
-    def residual_jacobian(self, linear: np.ndarray, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def residual_jacobian(self, linear: np.ndarray, x0: np.ndarray | None = None,
+                          start_columns: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Gauss-Newton residuals r (3(n+1),), J = r'r, and their Jacobian dr/dc (3(n+1), 2 (2K+1)).
 
         r = [sqrt(mu w) a_f, sqrt(mu w) a_e, sqrt((1 - mu) w) (theta - theta_d) / A] on the step
         grid, w the trapezoid weights over t_end (as ``Objective.residuals``); by the tangent pass.
+        With ``start_columns`` (an explicit x0), six more columns dr/dx0 follow (per SI unit of each state).
         """
         dx0, states, _, _, partials, substeps = self._run(linear, x0)
+        if start_columns:
+            if x0 is None:
+                raise ValueError("start_columns needs an explicit start state x0")
+            dx0 = np.hstack([dx0, np.eye(6)])
         sens = np.empty((self.n_steps + 1, 3, dx0.shape[1]))
-        _tangent(partials, substeps, self.basis, self.step, dx0.copy(), sens)
+        _tangent(partials, substeps, self.basis, self.step, np.ascontiguousarray(dx0), sens)
         effort, tracking = self.residual_weights
         r = np.concatenate([states[:, 2] * effort, states[:, 3] * effort, (states[:, 0] - self.theta_d) * tracking])
         R = np.concatenate([sens[:, 1] * effort[:, None], sens[:, 2] * effort[:, None], sens[:, 0] * tracking[:, None]])

@@ -48,12 +48,14 @@ class LocalSearch:
     further rounds of the last phase with no tolerance (stopping only when a round finds
     nothing better, after which every further round would repeat it): more budget
     continues the same path, so it can only end lower (:meth:`SolveSettings.scaled`).
-    A warm start from an optimum (``relaxed``) runs the last phase only.
+    A warm start from an optimum (``relaxed``) runs the last phase only. ``step_bound`` (if given) keeps
+    each scaled coordinate of SLSQP's iterates within that distance of the round's start: a trust region
+    for objectives far from quadratic on the Gauss-Newton scale (the steady cycle's, :mod:`~finger_tap.optim.periodic`).
     """
 
     def __init__(self, objective: Objective, x0: np.ndarray, constraints: np.ndarray, check: np.ndarray, *,
                  iterations: int, rounds: int, tolerance: float, polish: int = 0, relaxed: bool = False,
-                 index: int = 0):
+                 index: int = 0, step_bound: float | None = None):
         self.objective = objective
         self.index = index  #: the start's place in its solve (ties between starts go to the lower)
         self.x = np.asarray(x0, dtype=float).copy()
@@ -66,6 +68,7 @@ class LocalSearch:
         self.rounds = rounds
         self.tolerance = tolerance
         self.polish = polish
+        self.step_bound = step_bound
         self.lower = 0.0 if relaxed else objective.lower  #: current lower bound on u: a_min, then 0
         self.done = False
         self.polishing = False  #: the schedule is over, polish rounds run
@@ -87,7 +90,8 @@ class LocalSearch:
         """Run one SLSQP round, its iterations stopped at ``deadline`` (a ``time.perf_counter()`` value) if
         given; returns a one-line summary."""
         constraints = np.vstack([self.grid, self.check[self._exchanged]])
-        raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations, deadline)
+        raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations, deadline,
+                                         self.step_bound)
         halted = deadline is not None and time.perf_counter() >= deadline
         self.rounds_run += 1
         self.sqp_iterations += nit
@@ -128,9 +132,11 @@ class LocalSearch:
 
 
 def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, lower: float,
-                 iterations: int, deadline: float | None = None) -> tuple[np.ndarray, int, Scaling]:
+                 iterations: int, deadline: float | None = None,
+                 step_bound: float | None = None) -> tuple[np.ndarray, int, Scaling]:
     """One SLSQP run in the Gauss-Newton scaling at x with lower <= u <= 1 on the rows of ``constraints``,
-    stopped after the first iteration that ends past ``deadline`` (``time.perf_counter()``), if given.
+    stopped after the first iteration that ends past ``deadline`` (``time.perf_counter()``), if given, with
+    every scaled coordinate within ``step_bound`` of 0 if given.
 
     Returns (x after, iterations, the scaling).
     """
@@ -167,5 +173,6 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
     res = minimize(
         cost, np.zeros(x.size), jac=gradient, callback=halt,
         constraints=bounds, method="SLSQP", options={"maxiter": iterations, "ftol": 1e-12},
+        bounds=None if step_bound is None else [(-step_bound, step_bound)] * x.size,
     )
     return scaling.to_x(res.x), int(res.nit), scaling

@@ -98,6 +98,8 @@ class Solution:
     solve_seconds: float  #: wall time, s
     simulations: int = 0  #: forward simulations used
     start_costs: tuple[float, ...] = field(default=())  #: J reached from each start
+    #: each start's optimum (30,) linear form, as ``start_costs`` (not repaired: within 0 <= u <= 1 on the fine grid)
+    start_optima: tuple[np.ndarray, ...] = field(default=(), repr=False)
 
     def metrics(self) -> dict[str, float | int]:
         """Plain numbers for YAML/JSON."""
@@ -267,7 +269,7 @@ class _Solve:
             J=J, J1=J1, J2=J2, starts=len(searches), J_spread=max(start_costs) - min(start_costs),
             constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)),
             solve_seconds=time.perf_counter() - self.start_time, simulations=self.objective.simulations,
-            start_costs=start_costs,
+            start_costs=start_costs, start_optima=tuple(search.best_x.copy() for search in searches),
         )
         self.say(f"J = {J:.6g} (J1 = {J1:.4g}, J2 = {J2:.4g}) from {len(searches)} starts in "
                  f"{solution.solve_seconds:.1f} s")
