@@ -46,6 +46,9 @@ COST_FIELDS = ("J1", "J2", "J")
 COEFFICIENT_HEADER = ("frequency", "amplitude")
 #: Optional start state after :data:`COEFFICIENT_HEADER` (rad, rad/s, 1, 1, m, m).
 START_HEADER = tuple(f"start_{name}" for name in STATE_NAMES)
+#: Largest |external torque| the simulator accepts, N m: about three times the flexor's greatest isometric torque
+#: (310.5 N x 0.01 m) and 350 times gravity's on the finger; a larger one is an error, rejected and counted.
+MAX_EXTERNAL_TORQUE = 10.0
 #: Header of ``excitation_schedule``, before its coefficient payload.
 SCHEDULE_HEADER = ("grid_origin_sec", "grid_origin_nanosec", "sample_period_ns", "first_sequence",
                    "set_origin_sec", "set_origin_nanosec")
@@ -107,11 +110,14 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "simulator", "simu
 EXCITATION_COEFFICIENTS = Topic("excitation_coefficients", ARRAY, LATCHED, "optimizer",
                                 "a coefficient set for the generator to play from its next period boundary")
 TRACKING_COST = Topic("tracking_cost", ARRAY, SPARSE, "optimizer", "J1, J2, J over the last cycles")
+EXTERNAL_TORQUE = Topic("external_torque", JOINT_STATE, SPARSE, "finger-tap bringup --perturb (or any node)",
+                         "joint mcp: effort = external torque about the MCP joint (N m, flexion positive, |effort| <= "
+                         "MAX_EXTERNAL_TORQUE), held from the stamp (0: at once) until the next message")
 ROBOT_DESCRIPTION = Topic("robot_description", "std_msgs/msg/String", LATCHED, "simulator",
                           "the finger's URDF (urdf/finger.urdf), for robot_state_publisher, RViz and Foxglove")
 
 #: Every topic of the contract, the ones a recording holds by default.
 TOPICS = (JOINT_STATES, DESIRED_JOINT_STATES, MUSCLE_EXCITATION, MUSCLE_STATES, EXCITATION_SCHEDULE,
-          EXCITATION_COEFFICIENTS, TRACKING_COST, CLOCK, ROBOT_DESCRIPTION)
+          EXCITATION_COEFFICIENTS, TRACKING_COST, EXTERNAL_TORQUE, CLOCK, ROBOT_DESCRIPTION)
 #: Topics by their last name component.
 BY_BASE = {t.base: t for t in TOPICS}

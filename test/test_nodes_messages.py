@@ -195,3 +195,40 @@ def test_joint_and_muscle_streams_round_trip_and_check_every_field():
     assert np.array_equal(muscles.decode(muscles.encode(rows)[1]), rows[1].reshape(2, 5))
     with pytest.raises(MessageError, match="non-finite"):
         muscles.decode(muscles.encode(np.full((1, 10), math.inf))[0])
+
+
+def test_external_torque_round_trip_through_cdr():
+    from sensor_msgs.msg import JointState
+
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    msg = deserialize_message(serialize_message(torque_message(-0.05, 10 * 10**9 + 5)), JointState)
+    assert decode_torque(msg) == (10 * 10**9 + 5, -0.05)
+    assert decode_torque(torque_message(0.0)) == (0, 0.0)
+
+
+@pytest.mark.parametrize(("torque", "reason"), [
+    (math.nan, "must be a finite number in [-10, 10] N m, got nan"),
+    (math.inf, "got inf"),
+    (-11.0, "got -11.0"),
+    (1e300, "in [-10, 10] N m"),
+])
+def test_bad_external_torques_are_rejected_with_the_range(torque, reason):
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    with pytest.raises(MessageError) as info:
+        decode_torque(torque_message(torque))
+    assert reason in str(info.value)
+
+
+def test_external_torque_needs_the_joint_and_one_effort():
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    msg = torque_message(0.01)
+    msg.name = ["wrist"]
+    with pytest.raises(MessageError, match="expected joint \\['mcp'\\] with one effort"):
+        decode_torque(msg)
+    msg = torque_message(0.01)
+    msg.effort = []
+    with pytest.raises(MessageError, match="0 efforts"):
+        decode_torque(msg)

@@ -4,7 +4,10 @@ The same set as ``launch/finger_tap.launch.py``: the simulator publishes ``/cloc
 generator and the optimizer run on sim time. The run ends at ``--duration`` simulated
 seconds after the motion starts, on Ctrl-C (SIGINT) or SIGTERM; every node then gets
 SIGINT and the summary compares the live theta(t) with ``simulate`` of the same set from the
-same start, and gives the tracking of joint_states against desired_joint_states by stamp.
+same start, and gives the tracking of joint_states against desired_joint_states by stamp, overall
+and per 1 s window (``--require-rms DEG`` makes a window after :data:`SETTLE` s above it an exit status 1).
+``--perturb T:TORQUE:DURATION`` pushes the finger: a torque pulse on ``external_torque``, stamped
+T s after the motion's start and held for DURATION s.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import signal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from finger_tap.commands.common import (
     add_params_argument,
     positive,
@@ -22,6 +27,7 @@ from finger_tap.commands.common import (
     writable_file,
     writable_folder,
 )
+from finger_tap.contract import MAX_EXTERNAL_TORQUE
 from finger_tap.errors import InputError
 from finger_tap.model import Plant, load_coefficients
 from finger_tap.model.parameter_file import default_parameters_path
@@ -37,6 +43,10 @@ AGREEMENT_LIMIT = 0.5
 SCHEDULE_WAIT = 10.0
 #: Largest real-time factor the simulator accepts.
 MAX_REAL_TIME_FACTOR = 1000.0
+#: Tracking is printed per window of this many simulated s.
+WINDOW = 1.0
+#: --require-rms judges the windows from this many simulated s after the motion's start on.
+SETTLE = 3.0
 
 HELP = "run the excitation generator, simulator and optimizer nodes, then summarize"
 DESCRIPTION = ("Start the excitation_generator, simulator and optimizer nodes (one process each, sim time from the "
@@ -69,6 +79,33 @@ def configure(p: argparse.ArgumentParser) -> None:
                    "directory, as ros2 bag record -s mcap writes it, or a bare FILE.mcap")
     p.add_argument("--rerun", action="store_true",
                    help="also stream live to a Rerun viewer at 127.0.0.1:9876 (start one: rerun --bind 127.0.0.1)")
+    # --- disturbances and targets (docs/STEADY_STATE.md) ---
+    p.add_argument("--perturb", action="append", default=[], metavar="T:TORQUE:DURATION",
+                   help="a torque pulse on the joint: TORQUE N m (flexion positive, |TORQUE| <= "
+                        f"{MAX_EXTERNAL_TORQUE:g}) from T s after the motion's start for DURATION s; repeatable")
+    p.add_argument("--require-rms", type=float, metavar="DEG",
+                   help=f"exit with status 1 if the tracking RMS of any {WINDOW:g} s window from {SETTLE:g} s on "
+                        "exceeds DEG")
+
+
+def perturbations(values: list[str], duration: float) -> list[tuple[float, float, float]]:
+    """(start s, torque N m, duration s) of each --perturb T:TORQUE:DURATION, checked."""
+    pulses = []
+    for value in values:
+        parts = value.split(":")
+        try:
+            start, torque, width = (float(v) for v in parts)
+        except ValueError:
+            raise InputError(f"--perturb must be T:TORQUE:DURATION (three numbers: s, N m, s), got {value!r}") from None
+        if not (math.isfinite(start) and 0.0 <= start < duration):
+            raise InputError(f"--perturb {value}: T must be in [0, --duration = {duration:g}) s, got {start!r}")
+        if not (math.isfinite(torque) and abs(torque) <= MAX_EXTERNAL_TORQUE):
+            raise InputError(f"--perturb {value}: TORQUE must be in [-{MAX_EXTERNAL_TORQUE:g}, "
+                             f"{MAX_EXTERNAL_TORQUE:g}] N m, got {torque!r}")
+        if not (math.isfinite(width) and width > 0.0):
+            raise InputError(f"--perturb {value}: DURATION must be a positive finite time in s, got {width!r}")
+        pulses.append((start, torque, width))
+    return pulses
 
 
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
@@ -143,6 +180,8 @@ def _checked_arguments(args: argparse.Namespace, task: Task) -> tuple[float, flo
 def run(args: argparse.Namespace) -> int:
     plant, task = problem_from(args)
     duration, frequency = _checked_arguments(args, task)
+    pulses = perturbations(args.perturb, duration)
+    positive("--require-rms", args.require_rms)
     writable_folder("--run-dir", args.run_dir)
     record = writable_file("--record", args.record) if args.record else None
     params_file = str(Path(args.params).resolve()) if args.params else str(default_parameters_path())
@@ -163,12 +202,12 @@ def run(args: argparse.Namespace) -> int:
     observer = Observer()
     group = ProcessGroup(args.run_dir, ros_environment())
     try:
-        reason = _run_nodes(group, observer, stop, nodes, recorder, args, duration, frequency)
+        reason = _run_nodes(group, observer, stop, nodes, recorder, args, duration, frequency, pulses)
     finally:
         stop.restore()
     statuses = {n: p.returncode for n, p in group.processes.items()}
     print(f"stopped ({reason}); exit status: " + ", ".join(f"{n} {s}" for n, s in statuses.items()))
-    summary(observer, plant, task, args)
+    missed = summary(observer, plant, task, args)
     observer.close()
     rclpy.try_shutdown()
     if recorder is not None:
@@ -176,12 +215,14 @@ def run(args: argparse.Namespace) -> int:
     failed = [n for n, s in statuses.items() if s != 0]
     for name in failed:
         print(f"--- {name} log (last lines) ---\n" + "\n".join(group.log(name).splitlines()[-15:]))
-    return 1 if failed else 0
+    return 1 if failed or missed else 0
 
 
 def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list[NodeProcess],
-               recorder: NodeProcess | None, args: argparse.Namespace, duration: float, frequency: float) -> str:
-    """Start the nodes, wait for the motion, stop them all (the recorder last); why the run ended."""
+               recorder: NodeProcess | None, args: argparse.Namespace, duration: float, frequency: float,
+               pulses: list[tuple[float, float, float]]) -> str:
+    """Start the nodes, wait for the motion (pushing the finger as ``pulses`` say), stop them all (the recorder
+    last); why the run ended."""
     finished = False
     interrupted = lambda: stop.signal is not None or bool(group.exited())  # noqa: E731
     try:
@@ -196,6 +237,12 @@ def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list
         pace = "lockstep" if args.real_time_factor == 0 else f"real time x{args.real_time_factor:g}"
         print(f"finger-tap bringup: {', '.join(group.processes)} running (logs in {args.run_dir}/); "
               f"{frequency:g} Hz, {pace}, {duration:g} s of motion", flush=True)
+        if pulses:  # stamped from the motion's start: sent once it has started and the simulator listens
+            started = observer.spin_until(lambda: interrupted() or (observer.received > 0
+                                          and observer.torque_listeners() > 0), args.timeout)
+            if started and not interrupted():
+                for line in observer.push(pulses):
+                    print(line, flush=True)
         finished = observer.spin_until(lambda: interrupted() or observer.simulated >= duration, args.timeout)
     finally:
         early = group.exited()
@@ -215,8 +262,9 @@ def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list
     return "end of --duration" if finished else "--timeout"
 
 
-def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespace) -> None:
-    """Print the tracking by stamp and the live-versus-offline comparison for the set that started the motion."""
+def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespace) -> bool:
+    """Print the tracking by stamp (overall, per window) and the live-versus-offline comparison for the set that
+    started the motion; whether the tracking missed ``--require-rms``."""
     from finger_tap.ros.observer import compare_offline
 
     if observer.rejections.total:
@@ -224,16 +272,26 @@ def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespa
     stamps, theta = observer.stamps, observer.theta
     if stamps.size < 2 or not observer.schedule:
         print("no motion to compare (no schedule or no joint_states received)")
-        return
+        return args.require_rms is not None
     tracking = observer.tracking()
+    missed = args.require_rms is not None
     if tracking is not None:
         print(f"tracking by stamp      {tracking[1]:8.4f} deg RMS  (joint_states - desired_joint_states, "
               f"{tracking[0]} matched samples)")
+        starts, rms = observer.tracking_windows(WINDOW)
+        print(f"tracking per {WINDOW:g} s window, deg RMS (from the motion's start): "
+              + " ".join(f"{t:g}:{r:.3f}" for t, r in zip(starts, rms, strict=True)))
+        if args.require_rms is not None:
+            judged = rms[starts >= SETTLE - 1e-9]
+            missed = judged.size == 0 or bool(np.any(judged > args.require_rms))
+            print(f"--require-rms {args.require_rms:g} deg from {SETTLE:g} s on: "
+                  + ("MISSED" if missed else "met") + (f" (worst {judged.max():.3f} deg over {judged.size} windows)"
+                                                         if judged.size else " (no window that late)"))
     playing = [p for _, p in observer.schedule if p.set_origin_ns <= stamps[0]]
     if not playing or not playing[-1].on_boundary(int(stamps[0])):
         print(f"the first joint_states received (t = {stamps[0] * 1e-9:.6f} s) is not a start of the set "
               "(the observer matched after the motion started): comparison skipped")
-        return
+        return missed
     first = playing[-1]
     later = [p.set_origin_ns for _, p in observer.schedule if p.set_origin_ns > stamps[0]]
     end = int(stamps.searchsorted(min(later), "right")) if later else stamps.size
@@ -244,6 +302,9 @@ def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespa
                                 round(1e9 / args.publish_rate))
     for line in agreement.lines(AGREEMENT_LIMIT):
         print(line)
+    if args.perturb:
+        print("(the offline simulation has no perturbation: live and offline part at the first pulse)")
     if observer.cost is not None:
         j1, j2, j = observer.cost
         print(f"tracking_cost (last)   J1 {j1:.4g}  J2 {j2:.4g}  J {j:.4g}")
+    return missed

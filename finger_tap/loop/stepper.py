@@ -15,6 +15,13 @@ rather than at an arbitrary phase. Commands are integrated in batches, each inte
 equal RK4 substeps no longer than the plant's time step, by the compiled
 :func:`~finger_tap.model.simulation.integrate_held`.
 
+An external torque about the joint (a disturbance, :meth:`Stepper.apply_torque`) is held from
+the first command interval that starts at or after its stamp until the next one takes over
+(a stamp already passed: from the next interval integrated); batches are split at those
+interval boundaries, so a pulse starts and ends on the command grid whatever the transport
+delay. It is an input of the dynamics (:data:`~finger_tap.model.layout.EXTERNAL_TORQUE` of
+the stepper's own copy of the packed plant): zero, the model's default path is unchanged.
+
 Commands from any other publisher are rejected and counted (one is followed at a time: the
 node that publishes the schedule; a name the graph does not know yet is not held against a
 command); a sequence number that skips ahead means commands were
@@ -25,6 +32,7 @@ follows one publisher from rest.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import Counter, deque
 from collections.abc import Iterable
@@ -34,6 +42,7 @@ import numpy as np
 
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, State, static_start
+from finger_tap.model import layout as L
 from finger_tap.model.simulation import integrate_held
 from finger_tap.optim.task import Task
 
@@ -87,6 +96,14 @@ class Stepper:
         self.events: list[str] = []  #: log lines for the node (drained by :meth:`take_events`)
         self._waiting_since: int | None = None  #: schedule time the wait for a start boundary began
         self._foreign: set[str] = set()
+        self.packed = plant.packed.copy()  #: the packed plant with the held external torque (writable copy)
+        self._torques: list[tuple[int, int, float]] = []  #: pending (from ns, arrival number, N m), in stamp order
+        self._arrivals = 0
+
+    @property
+    def torque(self) -> float:
+        """The external torque held now, N m (flexion positive)."""
+        return float(self.packed[L.EXTERNAL_TORQUE])
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -116,6 +133,16 @@ class Stepper:
     def receive(self, commands: Iterable[Command]) -> None:
         """Queue received commands, in arrival order."""
         self.queue.extend(commands)
+
+    def apply_torque(self, torque: float, stamp_ns: int) -> None:
+        """Hold ``torque`` (N m about the MCP joint, flexion positive) from the first command interval starting at or
+        after ``stamp_ns`` (ns, the schedule's clock; 0: at once) until the next torque takes over. Two torques
+        stamped alike: the later received wins. The caller checks the value (finite, within the contract's range)."""
+        if not math.isfinite(torque):
+            raise ValueError(f"external torque must be finite, got {torque!r}")
+        self._arrivals += 1
+        bisect.insort(self._torques, (int(stamp_ns), self._arrivals, float(torque)))
+        self.counts["torques"] += 1
 
     def reset(self) -> None:
         """Back to the set's start at its next period boundary (time keeps going forward)."""
@@ -225,10 +252,23 @@ class Stepper:
         return Sample(stamp, self.x.copy(), self.u)
 
     def _integrate(self, commands: list[tuple[float, float]]) -> list[Sample]:
-        """Integrate one interval per command from ``t_ns``; the samples due on the publish grid."""
-        if not commands:
-            return []
-        states = integrate_held(self.plant.packed, self.x, np.array(commands), self.substeps, self.h)
+        """Integrate one interval per command from ``t_ns``, the external torque changing where it is due; the
+        samples due on the publish grid."""
+        samples: list[Sample] = []
+        done = 0
+        while done < len(commands):
+            while self._torques and self._torques[0][0] <= self.t_ns:  # due at (or before) this interval
+                self.packed[L.EXTERNAL_TORQUE] = self._torques.pop(0)[2]
+            n = len(commands) - done
+            if self._torques:  # up to the first interval that starts at or after the next change
+                n = min(n, max(1, -(-(self._torques[0][0] - self.t_ns) // self.period)))
+            samples += self._integrate_run(commands[done:done + n])
+            done += n
+        return samples
+
+    def _integrate_run(self, commands: list[tuple[float, float]]) -> list[Sample]:
+        """Integrate one interval per command from ``t_ns`` under the torque held now."""
+        states = integrate_held(self.packed, self.x, np.array(commands), self.substeps, self.h)
         first = self.t_ns + self.period  # a multiple of the period: grids start on it
         samples = [Sample(first + i * self.period, states[i], commands[i])
                    for i in range((-first // self.period) % self.publish_every, len(commands), self.publish_every)]

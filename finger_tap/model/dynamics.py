@@ -40,12 +40,13 @@ def joint_torque(f_t_flexor: float, f_t_extensor: float, p) -> float:
 def derivatives(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
     """Time derivative of the state, plus the fastest fibre eigenvalue magnitude (1/s).
 
-    I theta'' = m g d cos(theta) + r_f F_f - r_e F_e; activation and fibre dynamics per muscle.
+    I theta'' = m g d cos(theta) + r_f F_f - r_e F_e + tau_ext (tau_ext: ``p[EXTERNAL_TORQUE]``, N m, 0 but in
+    the live simulator's disturbances); activation and fibre dynamics per muscle.
     """
     v_f, ft_f, stiff_f = contraction(a_f, l_f, musculotendon_length(theta, p, L.FLEXOR), p, L.FLEXOR)
     v_e, ft_e, stiff_e = contraction(a_e, l_e, musculotendon_length(theta, p, L.EXTENSOR), p, L.EXTENSOR)
     gravity = p[L.MASS] * p[L.GRAVITY] * p[L.COM_DISTANCE] * math.cos(theta)
-    alpha = (gravity + joint_torque(ft_f, ft_e, p)) / p[L.INERTIA]
+    alpha = (gravity + joint_torque(ft_f, ft_e, p) + p[L.EXTERNAL_TORQUE]) / p[L.INERTIA]
     da_f = activation_rate(u_f, a_f, p[L.T_ACT], p[L.T_DEACT], p[L.A_MIN])
     da_e = activation_rate(u_e, a_e, p[L.T_ACT], p[L.T_DEACT], p[L.A_MIN])
     return omega, alpha, da_f, da_e, v_f, v_e, max(stiff_f, stiff_e)

@@ -19,7 +19,10 @@ F_MAX, L_OPT, L_SLACK, L_MT0, MOMENT_ARM, PATH_SIGN = 0, 1, 2, 3, 4, 5
 T_ACT, T_DEACT, A_MIN, V_MAX, EPS0, EPS0M, GAMMA, K_PE, AF, FLEN = range(16, 26)
 # Derived constants, precomputed so the inner loop does not repeat them
 EPS_TOE, K_LIN, PE_DENOM = 26, 27, 28
-SIZE = 29
+# Input, not a parameter: an external torque about the MCP joint, N m, flexion positive (0 in every packed plant;
+# the live simulator holds a disturbance there in a copy of its own, finger_tap.loop.stepper)
+EXTERNAL_TORQUE = 29
+SIZE = 30
 
 #: Tendon toe-region constants fixed by Thelen 2003 / OpenSim (not parameters).
 K_TOE = 3.0
@@ -59,4 +62,5 @@ def pack(p) -> np.ndarray:
     out[EPS_TOE] = p.tendon_toe_strain
     out[K_LIN] = p.tendon_linear_stiffness
     out[PE_DENOM] = np.expm1(s.passive_shape)
+    out[EXTERNAL_TORQUE] = 0.0
     return out

@@ -8,7 +8,9 @@ position, velocity, effort = net muscle torque r_f F_f - r_e F_e in N m) and
 ``muscle_states`` every 1/``publish_rate`` s of simulation time, and, with ``publish_clock``,
 ``/clock``, paced against the wall clock or in lockstep (:mod:`finger_tap.loop.simulator_loop`).
 ``~/reset`` (std_srvs/Trigger) restarts the motion from the start state at the next period
-boundary.
+boundary. ``external_torque`` (sensor_msgs/JointState, effort of joint ``mcp``, N m) is a
+disturbance on the joint, held from its stamp until the next message; a malformed, non-finite
+or out-of-range one is rejected and counted like every bad message.
 """
 
 from __future__ import annotations
@@ -34,7 +36,14 @@ from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.nodes.robot_description import publish_robot_description
 from finger_tap.ros.graph import PublisherNames, full_name
-from finger_tap.ros.messages import ExcitationStream, JointStream, MessageError, MuscleStream, decode_schedule
+from finger_tap.ros.messages import (
+    ExcitationStream,
+    JointStream,
+    MessageError,
+    MuscleStream,
+    decode_schedule,
+    decode_torque,
+)
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 from finger_tap.ros.qos import POLLED, offered
 
@@ -104,6 +113,8 @@ class Simulator(FingerTapNode):
             callback_group=PolledCallbackGroup() if paced else None)
         self.create_subscription(Float64MultiArray, contract.EXCITATION_SCHEDULE.name, self.on_schedule,
                                  offered(contract.EXCITATION_SCHEDULE))
+        self.create_subscription(JointState, contract.EXTERNAL_TORQUE.name, self.on_torque,
+                                 offered(contract.EXTERNAL_TORQUE))
         self.create_service(Trigger, "~/reset", self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if paced:
@@ -162,6 +173,17 @@ class Simulator(FingerTapNode):
                                     "clock runs behind, so stamps stay in order")
         self._foreign_clocks = others
 
+    def on_torque(self, msg: JointState) -> None:
+        """A disturbance: hold this torque on the joint from its stamp until the next one."""
+        try:
+            stamp, torque = decode_torque(msg)
+        except MessageError as exc:
+            self.rejections.reject(contract.EXTERNAL_TORQUE.name, exc)
+            return
+        self.loop.stepper.apply_torque(torque, stamp)
+        self.get_logger().info(f"external torque {torque:g} N m from t = {stamp * 1e-9:.6f} s"
+                               + (" (at once)" if stamp == 0 else ""))
+
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """~/reset: restart the motion from the start state at the next period boundary."""
         stepper = self.loop.stepper
@@ -212,7 +234,7 @@ class Simulator(FingerTapNode):
         self.get_logger().info(
             f"{counts['intervals']} command intervals: {counts['held']} held for lack of commands, {counts['lost']} "
             f"lost in transport, {counts['late']} late, {counts['foreign']} from another publisher, "
-            f"{counts['before_start']} before the motion started")
+            f"{counts['before_start']} before the motion started; {counts['torques']} external torques")
         super().close()
 
 

@@ -24,6 +24,7 @@ from finger_tap.contract import (
     COEFFICIENT_HEADER,
     COST_FIELDS,
     JOINT,
+    MAX_EXTERNAL_TORQUE,
     MUSCLE_STATE_FIELDS,
     MUSCLES,
     SCHEDULE_HEADER,
@@ -337,6 +338,31 @@ def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
     if not 0 <= msg.header.stamp.nanosec < NS:
         raise MessageError(f"stamp nanosec {msg.header.stamp.nanosec} outside [0, 1e9)")
     return stamp_ns(msg), float(position[0]), float(velocity[0])
+
+
+def torque_message(torque: float, stamp_ns: int = 0) -> JointState:
+    """An ``external_torque`` message: joint ``mcp``, effort = torque (N m, flexion positive) from ``stamp_ns``."""
+    msg = JointState()
+    msg.name = [JOINT]
+    msg.effort = [float(torque)]
+    set_stamp(msg, stamp_ns)
+    return msg
+
+
+def decode_torque(msg: JointState) -> tuple[int, float]:
+    """(stamp ns, torque N m) of an ``external_torque`` message: joint ``mcp``, one effort, finite and at most
+    :data:`~finger_tap.contract.MAX_EXTERNAL_TORQUE` in size; positions and velocities, if any, are ignored."""
+    names, effort = list(msg.name), list(msg.effort)
+    if names != [JOINT] or len(effort) != 1:
+        raise MessageError(f"expected joint ['{JOINT}'] with one effort, got names {names[:3]}"
+                           f"{'...' if len(names) > 3 else ''}, {len(effort)} efforts")
+    torque = effort[0]
+    if not (math.isfinite(torque) and abs(torque) <= MAX_EXTERNAL_TORQUE):
+        raise MessageError(f"external torque (effort) must be a finite number in [-{MAX_EXTERNAL_TORQUE:g}, "
+                           f"{MAX_EXTERNAL_TORQUE:g}] N m, got {torque!r}")
+    if not 0 <= msg.header.stamp.nanosec < NS or msg.header.stamp.sec < 0:
+        raise MessageError(f"stamp {msg.header.stamp.sec} s {msg.header.stamp.nanosec} ns is not a time")
+    return stamp_ns(msg), float(torque)
 
 
 def _slow(data: bytes, cls: type, decode: Callable[[Any], Any]) -> Any:

@@ -24,7 +24,15 @@ from finger_tap.loop.live_cost import StreamHistory, matched_by_stamp
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Excitation, Plant, State
 from finger_tap.optim.task import Task
-from finger_tap.ros.messages import JointStream, MessageError, Rejections, decode_cost, decode_schedule
+from finger_tap.optim.tracking import rms_per_window
+from finger_tap.ros.messages import (
+    JointStream,
+    MessageError,
+    Rejections,
+    decode_cost,
+    decode_schedule,
+    torque_message,
+)
 from finger_tap.ros.polling import drain
 from finger_tap.ros.qos import offered
 
@@ -53,6 +61,8 @@ class Observer(Node):
                                  offered(contract.EXCITATION_SCHEDULE))
         self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
                                  offered(contract.TRACKING_COST))
+        self.torque_pub = self.create_publisher(JointState, contract.EXTERNAL_TORQUE.name,
+                                                offered(contract.EXTERNAL_TORQUE))
         # decoding a schedule evaluates the series: load it now, not while 1 kHz streams queue up
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.executor_ = SingleThreadedExecutor(context=self.context)
@@ -129,6 +139,30 @@ class Observer(Node):
         if stamps.size == 0:
             return None
         return int(stamps.size), math.degrees(float(np.sqrt(np.mean(error ** 2))))
+
+    def tracking_windows(self, window: float) -> tuple[np.ndarray, np.ndarray]:
+        """(window starts s from the first matched stamp, RMS deg of theta - theta_d in each window)."""
+        stamps, error = matched_by_stamp(self.stamps, self.theta, *self.desired)
+        if stamps.size == 0:
+            return np.empty(0), np.empty(0)
+        starts, rms = rms_per_window((stamps - stamps[0]) * 1e-9, error, window)
+        return starts, np.degrees(rms)
+
+    def torque_listeners(self) -> int:
+        """Subscribers matched to ``external_torque`` (the simulator)."""
+        return self.torque_pub.get_subscription_count()
+
+    def push(self, pulses: list[tuple[float, float, float]]) -> list[str]:
+        """Publish torque pulses ((start s after the motion's start, N m, duration s)) on ``external_torque``, each
+        stamped on the motion's clock from the first joint_states received; log lines saying what was sent."""
+        origin = int(self.stamps[0])
+        lines = []
+        for start, torque, width in pulses:
+            begin = origin + round(start * 1e9)
+            self.torque_pub.publish(torque_message(torque, begin))
+            self.torque_pub.publish(torque_message(0.0, begin + round(width * 1e9)))
+            lines.append(f"perturbation: {torque:g} N m from t = {begin * 1e-9:.3f} s for {width:g} s")
+        return lines
 
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``done()`` (True) or ``timeout`` wall seconds (False)."""
