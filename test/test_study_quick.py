@@ -37,4 +37,16 @@ def test_quick_study_end_to_end(tmp_path):
     report = (tmp_path / "REPORT.md").read_text()
     assert "Maximum tapping frequency" in report and "mass_sensitivity.png" in report
     assert "## Parametrization: Fourier series against free excitations" in report
-    assert len(list(tmp_path.glob("*.png"))) == 4 + 4 + 1  # Fig. 2 per frequency, Figs. 4-6, mass, parametrization
+    # the steady-state part: a periodic optimum per sweep frequency (the quick plan is not continued upward)
+    steady = doc["steady"]["records"]
+    assert [r["frequency"] for r in steady] == [2.0, 4.0, 6.0, 7.0]
+    for r in steady:
+        assert r["periodicity_error"] <= 1e-9 and len(r["moduli"]) == 6 and len(r["periodic_rms_deg"]) == 60
+        # started from the transient optimum's own steady cycle, never worse
+        assert r["J"] <= r["settled_cost"]
+        if r["largest_multiplier"] < 1.0:  # played from its start, a stable cycle repeats: 60 steady windows
+            rms = r["periodic_rms_deg"]
+            assert max(rms) <= 1.05 * min(rms)
+    assert "## Steady-state tapping: periodic optima and their stability" in report
+    # Fig. 2 per frequency, Figs. 4-6, mass, parametrization, steady state
+    assert len(list(tmp_path.glob("*.png"))) == 4 + 4 + 1 + 1

@@ -11,7 +11,9 @@ from finger_tap.commands.common import add_params_argument, problem_from, writab
 HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
 DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific tension), "
                "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes), then the comparison of "
-               "the Fourier series with free excitations (collocation; resumable too), the activation frequency "
+               "the Fourier series with free excitations (collocation; resumable too), the steady-state part "
+               "(periodic optima from 2 Hz up, continued until the cycle saturates or loses stability; resumable), "
+               "the activation frequency "
                "response, figures and REPORT.md. A study.json of another plan is never overwritten "
                "unless --overwrite, which keeps it as a .bak.")
 
@@ -34,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
     from finger_tap.optim.parametrization_study import ParametrizationPlan, run_parametrization
     from finger_tap.optim.records import StudyResults
+    from finger_tap.optim.steady_study import SteadyPlan, run_steady
     from finger_tap.optim.study import StudyPlan, run_cases
     from finger_tap.optim.study_outputs import finish
 
@@ -55,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         results = run_cases(plant, task, plan, out / "study.json", say, overwrite=args.overwrite)
         run_parametrization(plant, task, ParametrizationPlan.make(plan, task), results, out / "study.json", say,
                             overwrite=args.overwrite)
+        run_steady(plant, task, SteadyPlan.make(plan), results, out / "study.json", say)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise

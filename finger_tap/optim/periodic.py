@@ -69,8 +69,10 @@ class PeriodicObjective:
     """J, its exact gradient and the Gauss-Newton residuals of the steady cycle of each coefficient set.
 
     The interface of :class:`~finger_tap.optim.objective.Objective` that the local stage uses;
-    one per start (it keeps the last cycle as the next Newton guess). ``guess`` (6,) is the
-    first Newton guess. ``failures`` counts coefficient sets without a steady cycle.
+    one per start. Each Newton solve starts from the cycle of the lowest J evaluated so far
+    (``guess`` (6,) at first): the iterates of a round stay near it, and a cycle far from it
+    (a wild trial point's, or another, unstable, cycle of the same coefficients) is never the
+    guess. ``failures`` counts coefficient sets without a steady cycle.
     """
 
     def __init__(self, plant: Plant, task: Task, guess: np.ndarray, cancel: threading.Event | None = None):
@@ -81,11 +83,12 @@ class PeriodicObjective:
         self.cancel = cancel
         self.lower = plant.muscle.minimum_activation
         self.guess = np.array(guess, dtype=float)
+        self.best_cost = np.inf  #: the lowest J evaluated, whose cycle start is ``guess``
         self.simulations = 0
         self.failures = 0
 
     def cycle(self, x: np.ndarray):
-        """The steady cycle of coefficients x (30,), by Newton's method from the last one found."""
+        """The steady cycle of coefficients x (30,), by Newton's method from ``guess``."""
         if self.cancel is not None and self.cancel.is_set():
             raise Cancelled("optimization cancelled")
         linear = np.asarray(x, dtype=float).reshape(2, -1)
@@ -97,7 +100,6 @@ class PeriodicObjective:
                 found = self.period_map.cycle(linear, self._settled(linear))
         finally:
             self.simulations += self.period_map.passes - before
-        self.guess = found.start
         return found
 
     def _settled(self, linear: np.ndarray) -> np.ndarray:
@@ -114,7 +116,10 @@ class PeriodicObjective:
             self.failures += 1
             return None, None
         self.simulations += 1
-        return found, self.derivatives.cost_gradient(np.asarray(x, dtype=float).reshape(2, -1), found.start)
+        g = self.derivatives.cost_gradient(np.asarray(x, dtype=float).reshape(2, -1), found.start)
+        if g.cost < self.best_cost:
+            self.best_cost, self.guess = g.cost, found.start
+        return found, g
 
     def cost(self, x: np.ndarray) -> float:
         """J of the steady cycle of x (30,); :data:`NO_CYCLE_COST` if it has none."""
@@ -204,7 +209,7 @@ def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | 
         best = min(searches, key=lambda search: search.best_J)
         order = task.fourier_order
         linear = repair(best.best_x.reshape(2, -1), order)
-        found = best.objective.cycle(linear.ravel())
+        found = best.objective.cycle(linear.ravel())  # from the best point's cycle: the guess
     excitation = Excitation.from_linear(task.frequency, linear, task.amplitude)
     start = State(found.start)
     run = task.simulate(plant, excitation, start=start, t_end=task.period)  # the simulator's own account

@@ -27,6 +27,7 @@ from finger_tap.model.yaml_file import finite_number
 
 if TYPE_CHECKING:
     from finger_tap.optim.parametrization_records import ParametrizationResults
+    from finger_tap.optim.steady_records import SteadyResults
 
 #: The case groups of the study, in the order study.json and the report list them.
 GROUPS = ("sweep", "mass_50", "small_amplitude", "specific_tension")
@@ -193,6 +194,8 @@ class StudyResults:
     max_tapping_frequency: dict[str, CriterionValue] = field(default_factory=dict)
     #: The Fourier-against-free comparison (:mod:`finger_tap.optim.parametrization_study`), once run.
     parametrization: ParametrizationResults | None = None
+    #: The steady-state part (:mod:`finger_tap.optim.steady_study`), once run.
+    steady: SteadyResults | None = None
 
     def add(self, group: str, record: CaseRecord) -> None:
         """Add a finished case to its group, kept sorted by (frequency, specific tension)."""
@@ -212,6 +215,8 @@ class StudyResults:
             doc["max_tapping_frequency"] = {k: v.to_json() for k, v in self.max_tapping_frequency.items()}
         if self.parametrization is not None:
             doc["parametrization"] = self.parametrization.to_json()
+        if self.steady is not None:
+            doc["steady"] = self.steady.to_json()
         return doc
 
     @classmethod
@@ -230,14 +235,17 @@ class StudyResults:
             raise StudyFileError(f"{source}: frequency_response.operating_points must be a list")
         criteria = _mapping(doc.get("max_tapping_frequency", {}), f"{source}: max_tapping_frequency")
         from finger_tap.optim.parametrization_records import ParametrizationResults  # it imports this module
+        from finger_tap.optim.steady_records import SteadyResults  # so does this one
 
         parametrization = doc.get("parametrization")
+        steady = doc.get("steady")
         return cls(dict(plan), cases,
                    [ResponseSummary.from_json(p, f"{source}: operating_points[{i}]") for i, p in enumerate(points)],
                    {k: CriterionValue.from_json(v, f"{source}: max_tapping_frequency.{k}")
                     for k, v in criteria.items()},
                    None if parametrization is None
-                   else ParametrizationResults.from_json(parametrization, f"{source}: parametrization"))
+                   else ParametrizationResults.from_json(parametrization, f"{source}: parametrization"),
+                   None if steady is None else SteadyResults.from_json(steady, f"{source}: steady"))
 
     @classmethod
     def read(cls, path: Path) -> StudyResults:

@@ -13,6 +13,7 @@ from finger_tap.model import Plant
 from finger_tap.optim.criteria import saturated
 from finger_tap.optim.parametrization_report import section as parametrization_section
 from finger_tap.optim.records import GROUPS, CaseRecord, CriterionValue, StudyResults
+from finger_tap.optim.steady_report import section as steady_section
 
 #: The explanations that follow the tables (the modelling choices behind the differences).
 NOTES = """\
@@ -236,5 +237,5 @@ def write_report(results: StudyResults, plant: Plant, figures: dict[str, str], p
             "| c | A | -3 dB bandwidth (Hz) | attenuation at 6 Hz (dB) |", "|---|---|---|---|"]
     out += [f"| {p.c:g} | {p.A:g} | {_fmt(p.bandwidth_3db_hz)} | {_fmt(p.attenuation_6hz_db)} |"
             for p in results.frequency_response]
-    out += ["", *parametrization_section(results), NOTES]
+    out += ["", *parametrization_section(results), *steady_section(results), NOTES]
     path.write_text("\n".join(out) + "\n")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from finger_tap.model import Plant
-from finger_tap.optim import figures, parametrization_report
+from finger_tap.optim import figures, parametrization_report, steady_report
 from finger_tap.optim.activation_response import OperatingPointResponse, response
 from finger_tap.optim.criteria import max_tapping_frequency
 from finger_tap.optim.force_surface import force_surface
@@ -56,6 +56,7 @@ def draw_figures(plant: Plant, task: Task, results: StudyResults, responses: lis
         figures.figure_mass(plant, task, full, results.cases["mass_50"][0], out / "mass_sensitivity.png")
         names["Mass sensitivity at 2 Hz"] = "mass_sensitivity.png"
     names.update(parametrization_report.draw(results, out))
+    names.update(steady_report.draw(results, out))
     return names
 
 
