@@ -20,6 +20,9 @@ as given; header values come first, counted by ``layout.data_offset``):
 - ``excitation_schedule``: header :data:`SCHEDULE_HEADER` (the generator's sample grid and the set's phase 0,
   below), then an ``excitation_coefficients`` payload (its own header and coefficients).
 - ``tracking_cost``: dim ``J1,J2,J`` (3): effort, tracking and total cost over the last cycles.
+- ``replan_stats``: dim :data:`REPLAN_FIELDS` (6): one closed-loop re-plan: its wall time (s), its
+  predicted J and the playing set's J from the same state over the same horizon, the boundary it
+  was made for (s, the generator's clock), and the optimizer's published and dropped (late) counts so far.
 
 The schedule says when each command holds: the command published as message number
 ``first_sequence + k`` of the generator's ``muscle_excitation`` publisher (the DDS publication
@@ -42,6 +45,8 @@ JOINT = "mcp"
 MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_velocity", "tendon_force")
 #: Entries of ``tracking_cost``.
 COST_FIELDS = ("J1", "J2", "J")
+#: Entries of ``replan_stats``.
+REPLAN_FIELDS = ("wall_time", "J", "previous_J", "boundary_time", "published", "dropped")
 #: Header of ``excitation_coefficients``: frequency (Hz), amplitude (rad).
 COEFFICIENT_HEADER = ("frequency", "amplitude")
 #: Optional start state after :data:`COEFFICIENT_HEADER` (rad, rad/s, 1, 1, m, m).
@@ -110,6 +115,8 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, "simulator", "simu
 EXCITATION_COEFFICIENTS = Topic("excitation_coefficients", ARRAY, LATCHED, "optimizer",
                                 "a coefficient set for the generator to play from its next period boundary")
 TRACKING_COST = Topic("tracking_cost", ARRAY, SPARSE, "optimizer", "J1, J2, J over the last cycles")
+REPLAN_STATS = Topic("replan_stats", ARRAY, SPARSE, "optimizer",
+                     "closed loop: each re-plan's wall time, predicted and previous J, boundary, counts")
 EXTERNAL_TORQUE = Topic("external_torque", JOINT_STATE, SPARSE, "finger-tap bringup --perturb (or any node)",
                          "joint mcp: effort = external torque about the MCP joint (N m, flexion positive, |effort| <= "
                          "MAX_EXTERNAL_TORQUE), held from the stamp (0: at once) until the next message")
@@ -118,6 +125,6 @@ ROBOT_DESCRIPTION = Topic("robot_description", "std_msgs/msg/String", LATCHED, "
 
 #: Every topic of the contract, the ones a recording holds by default.
 TOPICS = (JOINT_STATES, DESIRED_JOINT_STATES, MUSCLE_EXCITATION, MUSCLE_STATES, EXCITATION_SCHEDULE,
-          EXCITATION_COEFFICIENTS, TRACKING_COST, EXTERNAL_TORQUE, CLOCK, ROBOT_DESCRIPTION)
+          EXCITATION_COEFFICIENTS, TRACKING_COST, REPLAN_STATS, EXTERNAL_TORQUE, CLOCK, ROBOT_DESCRIPTION)
 #: Topics by their last name component.
 BY_BASE = {t.base: t for t in TOPICS}

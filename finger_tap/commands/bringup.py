@@ -83,6 +83,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--perturb", action="append", default=[], metavar="T:TORQUE:DURATION",
                    help="a torque pulse on the joint: TORQUE N m (flexion positive, |TORQUE| <= "
                         f"{MAX_EXTERNAL_TORQUE:g}) from T s after the motion's start for DURATION s; repeatable")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="the optimizer re-plans from the live state ahead of every period boundary (needs "
+                        "--coefficients, ideally a periodic optimum, and a paced run)")
     p.add_argument("--require-rms", type=float, metavar="DEG",
                    help=f"exit with status 1 if the tracking RMS of any {WINDOW:g} s window from {SETTLE:g} s on "
                         "exceeds DEG")
@@ -111,7 +114,7 @@ def perturbations(values: list[str], duration: float) -> list[tuple[float, float
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
                    real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
                    quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0,
-                   recorder: str = "") -> list[NodeProcess]:
+                   recorder: str = "", closed_loop: bool = False) -> list[NodeProcess]:
     """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
@@ -126,7 +129,7 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
                                   "wait_for_listeners": listeners, **link}, params_file),
         NodeProcess("excitation_generator", {"use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
                                              "coefficients_file": coefficients or "", **link}, params_file),
-        NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency,
+        NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency, "closed_loop": closed_loop,
                                   "solve_on_start": coefficients is None, "quick": quick,
                                   "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
     ]
@@ -181,6 +184,11 @@ def run(args: argparse.Namespace) -> int:
     plant, task = problem_from(args)
     duration, frequency = _checked_arguments(args, task)
     pulses = perturbations(args.perturb, duration)
+    if args.closed_loop and not args.coefficients:
+        raise InputError("--closed-loop needs --coefficients (the set it re-plans from; a periodic optimum: "
+                         "finger-tap optimize --periodic)")
+    if args.closed_loop and args.real_time_factor == 0:
+        raise InputError("--closed-loop needs a paced run (--real-time-factor > 0): in lockstep every plan is late")
     positive("--require-rms", args.require_rms)
     writable_folder("--run-dir", args.run_dir)
     record = writable_file("--record", args.record) if args.record else None
@@ -190,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
     nodes = node_processes(params_file=params_file, frequency=frequency, coefficients=args.coefficients,
                            real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
                            quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None),
-                           recorder="recorder" if recorder is not None and record is not None else "")
+                           recorder="recorder" if recorder is not None and record is not None else "",
+                           closed_loop=args.closed_loop)
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
     import rclpy
@@ -307,4 +316,17 @@ def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespa
     if observer.cost is not None:
         j1, j2, j = observer.cost
         print(f"tracking_cost (last)   J1 {j1:.4g}  J2 {j2:.4g}  J {j:.4g}")
+    _replan_lines(observer)
     return missed
+
+
+def _replan_lines(observer: Observer) -> None:
+    """The closed loop's re-plan statistics, if it re-planned."""
+    stats = observer.replans
+    if not stats:
+        return
+    wall = np.array([r["wall_time"] for r in stats]) * 1e3
+    last = stats[-1]
+    print(f"re-plans               {len(stats)} received, {last['published']:.0f} published, {last['dropped']:.0f} "
+          f"dropped late; wall time p50 {np.percentile(wall, 50):.1f} ms, p99 {np.percentile(wall, 99):.1f} ms, "
+          f"max {wall.max():.1f} ms")

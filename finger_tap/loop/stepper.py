@@ -70,6 +70,12 @@ class Sample:
     command: tuple[float, float]
 
 
+def hold_steps(plant: Plant, command_period_ns: int) -> tuple[int, float]:
+    """(RK4 steps per command interval, their length h in s): equal steps no longer than the plant's time step."""
+    substeps = math.ceil(command_period_ns / NS / plant.simulation.time_step - 1e-9)
+    return substeps, command_period_ns / NS / substeps
+
+
 class Stepper:
     """Integrates the finger under the zero-order hold of followed commands (see the module docstring).
 
@@ -83,8 +89,7 @@ class Stepper:
         self.task = task
         self.period = int(command_period_ns)
         self.publish_every = int(publish_every)
-        self.substeps = math.ceil(self.period / NS / plant.simulation.time_step - 1e-9)
-        self.h = self.period / NS / self.substeps  #: s, RK4 step
+        self.substeps, self.h = hold_steps(plant, self.period)  #: RK4 steps per command, and their length (s)
         self.playback: Playback | None = None  #: the followed schedule
         self.queue: deque[Command] = deque()
         self.x: np.ndarray | None = None  #: state (6,), None until the motion starts

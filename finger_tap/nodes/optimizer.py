@@ -12,6 +12,16 @@ From ``joint_states``, ``desired_joint_states`` and ``muscle_states`` it publish
 ``tracking_cost`` (J1, J2, J) over the last ``cost_cycles`` cycles of the set the generator
 plays (from ``excitation_schedule``), at ``cost_rate`` Hz of wall time; it takes those streams
 itself on that timer (:class:`~finger_tap.ros.polling.PolledCallbackGroup`), best effort.
+
+With ``closed_loop`` the node also re-plans on the live finger (:mod:`finger_tap.loop.closed_loop`):
+``replan_lead`` s before every ``replan_every``-th period boundary of the playing set it predicts
+the state at that boundary from the latest ``joint_states`` and ``muscle_states``, re-plans the
+coefficients from it (:func:`~finger_tap.optim.replan.replan`, warm from the playing set, over
+``replan_every`` + 1 periods, by a deadline that leaves ``replan_margin`` s before the boundary)
+and publishes them for the generator to switch there; a plan that would arrive late is dropped and
+counted. Each re-plan's wall time and predicted cost go out on ``replan_stats``. It is made for
+paced runs (simulation time about wall time): in lockstep the generator sends a whole window
+ahead and every plan would be late.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
@@ -30,10 +41,13 @@ from std_msgs.msg import Float64MultiArray
 
 from finger_tap import contract
 from finger_tap.errors import InputError
+from finger_tap.loop.closed_loop import NS, Observation, Scheduler, Target
 from finger_tap.loop.live_cost import LiveCost
+from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, save_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
+from finger_tap.optim.replan import replan
 from finger_tap.optim.task import Task, check_reachable
 from finger_tap.ros.messages import (
     JointStream,
@@ -43,6 +57,7 @@ from finger_tap.ros.messages import (
     coefficients_message,
     cost_message,
     decode_schedule,
+    replan_message,
 )
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 from finger_tap.ros.qos import MONITOR, offered
@@ -74,7 +89,18 @@ class Optimizer(FingerTapNode):
                                         high=1000)
         cost_rate = self.declare_rate("cost_rate", 10.0, "tracking_cost messages per wall s")
         solve_on_start = self.declare("solve_on_start", True, "solve once at start")
+        self.closed_loop = self.declare("closed_loop", False, "re-plan from the live state ahead of period "
+                                        "boundaries (paced runs); false: open loop, the set plays as it is")
+        every = self.declare("replan_every", 1, "closed loop: re-plan for every this many period boundaries",
+                             low=1, high=100)
+        lead = self.declare("replan_lead", 0.12, "closed loop: start a re-plan this long before its boundary",
+                            unit="s", low=0.01, high=10.0)
+        margin = self.declare("replan_margin", 0.01, "closed loop: a plan published later than this before its "
+                              "boundary is late (dropped)", unit="s", low=0.0, high=1.0)
         self.parameters_done()
+        if margin >= lead:
+            raise InputError(f"node 'optimizer': 'replan_margin' ({margin:g} s) must be below 'replan_lead' "
+                             f"({lead:g} s)")
         self.output_file = Path(output) if output else None
         self.run_dir = run_directory()
         self.task_ = self._requested({})
@@ -90,6 +116,13 @@ class Optimizer(FingerTapNode):
 
         self.live = LiveCost()
         self.playing: Task | None = None  #: the task of the set the generator plays
+        self.playback: Playback | None = None  #: the schedule entry in force
+        self._joint_now: tuple[int, float, float] | None = None  #: the latest joint_states (stamp, theta, omega)
+        self._muscle_now: np.ndarray | None = None  #: the latest muscle_states (2, 5)
+        self.scheduler = Scheduler(self.plant_, every=every, lead_ns=round(lead * NS), margin_ns=round(margin * NS))
+        self._replanning = False
+        self.replan_pub = self.create_publisher(Float64MultiArray, contract.REPLAN_STATS.name,
+                                                offered(contract.REPLAN_STATS))
         self._order = {"joint_states": StampOrder(), "desired_joint_states": StampOrder()}
         polled = PolledCallbackGroup()
         self._joints, self._muscles = JointStream(), MuscleStream()
@@ -105,8 +138,10 @@ class Optimizer(FingerTapNode):
                                  offered(contract.EXCITATION_SCHEDULE))
         # wall time: in lockstep, simulated time runs many times faster than anyone reads the cost
         self.create_timer(1.0 / cost_rate, self.publish_cost, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if solve_on_start:
+        if solve_on_start and not self.closed_loop:
             self.request_solve()
+        if self.closed_loop:
+            self.create_timer(0.005, self.closed_loop_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- solving ---------------------------------------------------------------------------------
 
@@ -191,31 +226,35 @@ class Optimizer(FingerTapNode):
             self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
             return
         self.playing = self.base_task.matching(playback.excitation)
+        self.playback = playback
 
-    def _joint_state(self, topic: str, msg: bytes) -> tuple[int, float] | None:
+    def _joint_state(self, topic: str, msg: bytes) -> tuple[int, float, float] | None:
         try:
-            stamp, position, _ = self._joints.decode(msg)
+            stamp, position, velocity = self._joints.decode(msg)
             self._order[topic].check(stamp)
         except MessageError as exc:
             self.rejections.reject(topic, exc)
             return None
-        return stamp, position
+        return stamp, position, velocity
 
     def _add_joint(self, msg: bytes, info: dict | None = None) -> None:
         if (sample := self._joint_state("joint_states", msg)) is not None:
-            self.live.joint.append(*sample)
+            self.live.joint.append(*sample[:2])
+            self._joint_now = sample
 
     def _add_desired(self, msg: bytes, info: dict | None = None) -> None:
         if (sample := self._joint_state("desired_joint_states", msg)) is not None:
-            self.live.desired.append(*sample)
+            self.live.desired.append(*sample[:2])
 
     def _add_muscle(self, msg: bytes, info: dict | None = None) -> None:
         try:
-            activation = self._muscles.decode(msg)[:, 1]
+            muscles = self._muscles.decode(msg)
         except MessageError as exc:
             self.rejections.reject("muscle_states", exc)
             return
+        activation = muscles[:, 1]
         self.live.activation_square.append(float(activation @ activation))
+        self._muscle_now = muscles
 
     def publish_cost(self) -> None:
         """Timer: take the samples that came since the last tick; publish ``tracking_cost`` once a window is full."""
@@ -224,9 +263,54 @@ class Optimizer(FingerTapNode):
         if (cost := self.live.cost(self.playing or self.task_, self.cost_cycles)) is not None:
             self.cost_pub.publish(cost_message(*cost))
 
+    # -- closed loop ----------------------------------------------------------------------------
+
+    def closed_loop_tick(self) -> None:
+        """Timer: take the latest state; start the re-plan of the coming boundary when it is due (one at a time)."""
+        for subscription in self.streams:
+            take_waiting(subscription, subscription.callback)
+        playback, joint, muscle = self.playback, self._joint_now, self._muscle_now
+        if self._replanning or playback is None or joint is None or muscle is None:
+            return
+        target = self.scheduler.target(playback, self.get_clock().now().nanoseconds)
+        if target is None:
+            return
+        state = np.array([joint[1], joint[2], muscle[0, 1], muscle[1, 1], muscle[0, 2], muscle[1, 2]])
+        self._replanning = True
+        threading.Thread(target=self._replan, args=(playback, Observation(joint[0], state), target), daemon=True,
+                         name="replan").start()
+
+    def _replan(self, playback: Playback, observation: Observation, target: Target) -> None:
+        """Worker thread: predict the boundary's state, re-plan by the deadline, publish if in time."""
+        try:
+            task = self.base_task.matching(playback.excitation)
+            start = self.scheduler.predict(playback, observation, target)
+            left = (target.first_sample_ns - self.get_clock().now().nanoseconds - self.scheduler.margin_ns) * 1e-9
+            if left <= 0.0:
+                self.scheduler.in_time(target, target.first_sample_ns)  # counted as dropped
+                return
+            plan = replan(self.plant_, task, playback.excitation, start, left, start_time=target.phase,
+                          horizon=(self.scheduler.every + 1) * task.period)
+            published = self.scheduler.in_time(target, self.get_clock().now().nanoseconds)
+            if published:
+                self.coefficients_pub.publish(coefficients_message(plan.excitation))
+            counts = self.scheduler.counts
+            self.replan_pub.publish(replan_message(plan.seconds, plan.J, plan.previous_cost,
+                                                   target.boundary_ns * 1e-9, counts["published"],
+                                                   counts["dropped_late"]))
+        except (InputError, ValueError) as exc:  # an observation off the grid, a state the model rejects
+            self.get_logger().warning(f"re-plan for t = {target.boundary_ns * 1e-9:.3f} s skipped: {exc}",
+                                      throttle_duration_sec=5.0)
+        finally:
+            self._replanning = False
+
     def close(self) -> None:
         """Cancel a running solve, then log the rejected-message count."""
         self._cancel.set()
+        if self.closed_loop:
+            c = self.scheduler.counts
+            self.get_logger().info(f"closed loop: {c['started']} re-plans started, {c['published']} published, "
+                                   f"{c['dropped_late']} dropped late")
         super().close()
 
 

@@ -27,6 +27,7 @@ from finger_tap.contract import (
     MAX_EXTERNAL_TORQUE,
     MUSCLE_STATE_FIELDS,
     MUSCLES,
+    REPLAN_FIELDS,
     SCHEDULE_HEADER,
     START_HEADER,
 )
@@ -117,6 +118,7 @@ def _array_message(spec: Sequence[tuple[str, int]], offset: int = 0) -> Float64M
 EXCITATION_LAYOUT = (("muscle", len(MUSCLES)),)
 MUSCLE_STATES_LAYOUT = (("muscle", len(MUSCLES)), (",".join(MUSCLE_STATE_FIELDS), len(MUSCLE_STATE_FIELDS)))
 COST_LAYOUT = ((",".join(COST_FIELDS), len(COST_FIELDS)),)
+REPLAN_LAYOUT = ((",".join(REPLAN_FIELDS), len(REPLAN_FIELDS)),)
 
 
 def excitation_message() -> Float64MultiArray:
@@ -206,6 +208,20 @@ def decode_cost(msg: Float64MultiArray) -> tuple[float, float, float]:
     """(J1, J2, J) of a ``tracking_cost`` message."""
     j1, j2, j = _check_array(msg, COST_LAYOUT)
     return float(j1), float(j2), float(j)
+
+
+def replan_message(wall_time: float, J: float, previous_J: float, boundary_time: float, published: int,
+                   dropped: int) -> Float64MultiArray:
+    """A ``replan_stats`` message (:data:`~finger_tap.contract.REPLAN_FIELDS`)."""
+    msg = _array_message(REPLAN_LAYOUT)
+    msg.data = [float(wall_time), float(J), float(previous_J), float(boundary_time), float(published),
+                float(dropped)]
+    return msg
+
+
+def decode_replan(msg: Float64MultiArray) -> dict[str, float]:
+    """``{field: value}`` of a ``replan_stats`` message."""
+    return dict(zip(REPLAN_FIELDS, (float(v) for v in _check_array(msg, REPLAN_LAYOUT)), strict=True))
 
 
 def _coefficient_payload(excitation: Excitation, start: State | None) -> tuple[list[float], int]:

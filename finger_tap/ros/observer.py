@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ from finger_tap.ros.messages import (
     MessageError,
     Rejections,
     decode_cost,
+    decode_replan,
     decode_schedule,
     torque_message,
 )
@@ -61,6 +63,9 @@ class Observer(Node):
                                  offered(contract.EXCITATION_SCHEDULE))
         self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
                                  offered(contract.TRACKING_COST))
+        self.replans: deque[dict[str, float]] = deque(maxlen=100_000)  #: replan_stats received, the last ones
+        self.create_subscription(Float64MultiArray, contract.REPLAN_STATS.name, self._on_replan,
+                                 offered(contract.REPLAN_STATS))
         self.torque_pub = self.create_publisher(JointState, contract.EXTERNAL_TORQUE.name,
                                                 offered(contract.EXTERNAL_TORQUE))
         # decoding a schedule evaluates the series: load it now, not while 1 kHz streams queue up
@@ -96,6 +101,12 @@ class Observer(Node):
             self.schedule = [*self.schedule[-99:], (len(self._joint_stamps), decode_schedule(msg))]
         except MessageError as exc:
             self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
+
+    def _on_replan(self, msg: Float64MultiArray) -> None:
+        try:
+            self.replans.append(decode_replan(msg))
+        except MessageError as exc:
+            self.rejections.reject(contract.REPLAN_STATS.name, exc)
 
     def _on_cost(self, msg: Float64MultiArray) -> None:
         try:
