@@ -17,7 +17,7 @@ With ``closed_loop`` the node also re-plans on the live finger (:mod:`finger_tap
 ``replan_lead`` s before every ``replan_every``-th period boundary of the playing set it predicts
 the state at that boundary from the latest ``joint_states`` and ``muscle_states``, re-plans the
 coefficients from it (:func:`~finger_tap.optim.replan.replan`, warm from the playing set, over
-``replan_every`` + 1 periods, by a deadline that leaves ``replan_margin`` s before the boundary)
+the ``replan_every`` periods it will play, by a deadline that leaves ``replan_margin`` s before the boundary)
 and publishes them for the generator to switch there; a plan that would arrive late is dropped and
 counted. Each re-plan's wall time and predicted cost go out on ``replan_stats``. It is made for
 paced runs (simulation time about wall time): in lockstep the generator sends a whole window
@@ -47,7 +47,7 @@ from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, save_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
-from finger_tap.optim.replan import replan
+from finger_tap.optim.replan import ReplanSettings, replan
 from finger_tap.optim.task import Task, check_reachable
 from finger_tap.ros.messages import (
     JointStream,
@@ -62,6 +62,10 @@ from finger_tap.ros.messages import (
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 from finger_tap.ros.qos import MONITOR, offered
 
+#: The closed loop's re-plan budget besides its deadline: short rounds, so a round ends near the deadline (measured
+#: at load 9 from a 2 rad/s disturbance at 6 Hz: p50 186 ms and J 0.047 -> 0.011 with these, 717 ms and no gain
+#: with ReplanSettings(), docs/STEADY_STATE.md).
+REPLAN = ReplanSettings(iterations=8, rounds=2)
 #: Settable task fields of this node, with the range a solve accepts (tapping frequencies; rad; mu).
 TASK_PARAMETERS = {"frequency": (0.5, 20.0, "Hz"), "amplitude": (0.01, 1.5, "rad"), "effort_weight": (0.0, 1.0, "")}
 
@@ -272,7 +276,7 @@ class Optimizer(FingerTapNode):
         playback, joint, muscle = self.playback, self._joint_now, self._muscle_now
         if self._replanning or playback is None or joint is None or muscle is None:
             return
-        target = self.scheduler.target(playback, self.get_clock().now().nanoseconds)
+        target = self.scheduler.target(playback, self._sim_now())
         if target is None:
             return
         state = np.array([joint[1], joint[2], muscle[0, 1], muscle[1, 1], muscle[0, 2], muscle[1, 2]])
@@ -280,18 +284,24 @@ class Optimizer(FingerTapNode):
         threading.Thread(target=self._replan, args=(playback, Observation(joint[0], state), target), daemon=True,
                          name="replan").start()
 
+    def _sim_now(self) -> int:
+        """Simulation time now, ns: this node's /clock, or the latest joint_states stamp when that is ahead (a busy
+        executor takes /clock late; the simulator's stamps are the motion's own time)."""
+        joint = self._joint_now
+        return max(self.get_clock().now().nanoseconds, joint[0] if joint is not None else 0)
+
     def _replan(self, playback: Playback, observation: Observation, target: Target) -> None:
         """Worker thread: predict the boundary's state, re-plan by the deadline, publish if in time."""
         try:
             task = self.base_task.matching(playback.excitation)
             start = self.scheduler.predict(playback, observation, target)
-            left = (target.first_sample_ns - self.get_clock().now().nanoseconds - self.scheduler.margin_ns) * 1e-9
+            left = (target.first_sample_ns - self._sim_now() - self.scheduler.margin_ns) * 1e-9
             if left <= 0.0:
                 self.scheduler.in_time(target, target.first_sample_ns)  # counted as dropped
                 return
             plan = replan(self.plant_, task, playback.excitation, start, left, start_time=target.phase,
-                          horizon=(self.scheduler.every + 1) * task.period)
-            published = self.scheduler.in_time(target, self.get_clock().now().nanoseconds)
+                          horizon=self.scheduler.every * task.period, settings=REPLAN)
+            published = self.scheduler.in_time(target, self._sim_now())
             if published:
                 self.coefficients_pub.publish(coefficients_message(plan.excitation))
             counts = self.scheduler.counts

@@ -152,11 +152,12 @@ class Observer(Node):
         return int(stamps.size), math.degrees(float(np.sqrt(np.mean(error ** 2))))
 
     def tracking_windows(self, window: float) -> tuple[np.ndarray, np.ndarray]:
-        """(window starts s from the first matched stamp, RMS deg of theta - theta_d in each window)."""
+        """(window starts s from the first joint_states kept (the motion's start), RMS deg of theta - theta_d matched
+        by stamp in each window)."""
         stamps, error = matched_by_stamp(self.stamps, self.theta, *self.desired)
         if stamps.size == 0:
             return np.empty(0), np.empty(0)
-        starts, rms = rms_per_window((stamps - stamps[0]) * 1e-9, error, window)
+        starts, rms = rms_per_window((stamps - self.stamps[0]) * 1e-9, error, window)
         return starts, np.degrees(rms)
 
     def torque_listeners(self) -> int:

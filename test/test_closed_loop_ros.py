@@ -1,0 +1,37 @@
+"""The closed loop over ROS: re-plans from the live state reach the generator at their boundary or not at all."""
+
+from __future__ import annotations
+
+import math
+import signal
+from pathlib import Path
+
+import pytest
+from test_nodes_ros import loop, start, wait_motion  # noqa: F401 (loop is a fixture)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+PERIODIC = str(Path(__file__).resolve().parents[1] / "config" / "coefficients_6hz_periodic.yaml")
+
+
+def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path):  # noqa: F811
+    group, observer = loop
+    start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=PERIODIC, closed_loop=True)
+    wait_motion(observer, group, 6.0, timeout=240)
+    statuses = group.stop(signal.SIGINT)
+    assert statuses == {"simulator": 0, "excitation_generator": 0, "optimizer": 0}, statuses
+    stats = list(observer.replans)
+    assert stats, "no replan_stats"
+    last = stats[-1]
+    # one message per finished re-plan (one dropped before it could start sends none)
+    assert last["published"] + last["dropped"] >= len(stats)
+    assert all(r["wall_time"] > 0 and math.isfinite(r["J"]) for r in stats)
+    # the motion starts from the file's periodic start state, announced with the set
+    assert observer.schedule[0][1].start is not None
+    # every later set starts at a boundary a re-plan was made for and published: never a period late
+    counts = [0.0] + [r["published"] for r in stats]
+    steps = zip(stats, counts[:-1], counts[1:], strict=True)
+    published = {round(r["boundary_time"] * 1e9) for r, before, after in steps if after > before}
+    switches = [p.set_origin_ns for _, p in observer.schedule[1:]]
+    assert len(switches) <= last["published"]
+    assert all(any(abs(s - b) <= 1 for b in published) for s in switches), (switches, sorted(published))
+    assert "re-plans started" in group.log("optimizer")
