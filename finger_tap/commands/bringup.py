@@ -86,6 +86,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--closed-loop", action="store_true",
                    help="the optimizer re-plans from the live state ahead of every period boundary (needs "
                         "--coefficients, ideally a periodic optimum, and a paced run)")
+    p.add_argument("--replan-every", type=int, default=1, metavar="N",
+                   help="with --closed-loop: re-plan for every N-th period boundary, starting 0.9 N periods ahead "
+                        "(default 1)")
     p.add_argument("--require-rms", type=float, metavar="DEG",
                    help=f"exit with status 1 if the tracking RMS of any {WINDOW:g} s window from {SETTLE:g} s on "
                         "exceeds DEG")
@@ -114,7 +117,7 @@ def perturbations(values: list[str], duration: float) -> list[tuple[float, float
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
                    real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
                    quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0,
-                   recorder: str = "", closed_loop: bool = False) -> list[NodeProcess]:
+                   recorder: str = "", closed_loop: bool = False, replan_every: int = 1) -> list[NodeProcess]:
     """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
@@ -130,6 +133,7 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
         NodeProcess("excitation_generator", {"use_sim_time": True, "rate": rate, "desired_rate": publish_rate,
                                              "coefficients_file": coefficients or "", **link}, params_file),
         NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency, "closed_loop": closed_loop,
+                                  "replan_every": replan_every, "replan_lead": 0.9 * replan_every / frequency,
                                   "solve_on_start": coefficients is None, "quick": quick,
                                   "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
     ]
@@ -184,6 +188,8 @@ def run(args: argparse.Namespace) -> int:
     plant, task = problem_from(args)
     duration, frequency = _checked_arguments(args, task)
     pulses = perturbations(args.perturb, duration)
+    if not 1 <= args.replan_every <= 100:
+        raise InputError(f"--replan-every must be an integer in [1, 100], got {args.replan_every}")
     if args.closed_loop and not args.coefficients:
         raise InputError("--closed-loop needs --coefficients (the set it re-plans from; a periodic optimum: "
                          "finger-tap optimize --periodic)")
@@ -199,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
                            real_time_factor=args.real_time_factor, rate=args.rate, publish_rate=args.publish_rate,
                            quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None),
                            recorder="recorder" if recorder is not None and record is not None else "",
-                           closed_loop=args.closed_loop)
+                           closed_loop=args.closed_loop, replan_every=args.replan_every)
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
     import rclpy
