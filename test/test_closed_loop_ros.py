@@ -7,13 +7,34 @@ import signal
 from pathlib import Path
 
 import pytest
-from test_nodes_ros import loop, start, wait_motion  # noqa: F401 (loop is a fixture)
+import rclpy
+from test_nodes_ros import start, wait_motion
+
+from finger_tap.ros.observer import Observer
+from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 PERIODIC = str(Path(__file__).resolve().parents[1] / "config" / "coefficients_6hz_periodic.yaml")
 
 
-def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path):  # noqa: F811
+@pytest.fixture
+def loop(monkeypatch, tmp_path):
+    """(ProcessGroup, Observer taking replan_stats) on a domain of its own; everything is stopped afterwards."""
+    domain = unique_domain_id(4321)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
+    rclpy.init()
+    observer = Observer(replans=True)
+    try:
+        yield group, observer
+    finally:
+        group.stop(signal.SIGKILL, grace=1.0)
+        observer.close()
+        rclpy.try_shutdown()
+
+
+def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path):
     group, observer = loop
     start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=PERIODIC, closed_loop=True)
     wait_motion(observer, group, 6.0, timeout=240)

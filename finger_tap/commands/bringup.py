@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.ros.observer import Observer
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    observer = Observer()
+    observer = Observer(replans=args.closed_loop)
     group = ProcessGroup(args.run_dir, ros_environment())
     try:
         reason = _run_nodes(group, observer, stop, nodes, recorder, args, duration, frequency, pulses)

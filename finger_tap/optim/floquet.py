@@ -44,12 +44,6 @@ class Stability:
         """s for the slowest perturbation to shrink by a factor e, -T / ln |multiplier| (inf if not stable)."""
         return self.period / -math.log(self.largest) if self.stable else math.inf
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain values for JSON: the moduli, the multipliers as [re, im] pairs, the recovery time."""
-        return {"largest": self.largest, "moduli": [float(abs(m)) for m in self.multipliers],
-                "multipliers": [[float(m.real), float(m.imag)] for m in self.multipliers],
-                "recovery_time": self.recovery_time if self.stable else None}
-
 
 def stability(cycle: Cycle, period: float) -> Stability:
     """The multipliers of ``cycle`` (a period of ``period`` s): the eigenvalues of its monodromy matrix."""

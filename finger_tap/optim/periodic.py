@@ -126,13 +126,6 @@ class PeriodicObjective:
         _, g = self._terms(x)
         return NO_CYCLE_COST if g is None else g.cost
 
-    def terms(self, x: np.ndarray) -> tuple[float, float, float]:
-        """(J1, J2, J) of the steady cycle of x (30,)."""
-        _, g = self._terms(x)
-        if g is None:
-            raise CycleError(f"no steady cycle at {self.task.frequency:g} Hz for these coefficients")
-        return g.effort, g.tracking, g.cost
-
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/dc (30,) with the cycle's start following the coefficients."""
         found, g = self._terms(x)

@@ -45,7 +45,7 @@ HISTORY = 600_000
 class Observer(Node):
     """Records joint_states and desired_joint_states, the schedule entries and the last ``tracking_cost``."""
 
-    def __init__(self, name: str = "finger_tap_observer", capacity: int = HISTORY):
+    def __init__(self, name: str = "finger_tap_observer", capacity: int = HISTORY, replans: bool = False):
         super().__init__(name)
         self.rejections = Rejections(self.get_logger())
         self._joint_stamps = StreamHistory(capacity, 1, np.int64)
@@ -63,11 +63,13 @@ class Observer(Node):
                                  offered(contract.EXCITATION_SCHEDULE))
         self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
                                  offered(contract.TRACKING_COST))
-        self.replans: deque[dict[str, float]] = deque(maxlen=100_000)  #: replan_stats received, the last ones
-        self.create_subscription(Float64MultiArray, contract.REPLAN_STATS.name, self._on_replan,
-                                 offered(contract.REPLAN_STATS))
-        self.torque_pub = self.create_publisher(JointState, contract.EXTERNAL_TORQUE.name,
-                                                offered(contract.EXTERNAL_TORQUE))
+        # endpoints only where asked: each one more slows the discovery of the streams (a test that starts the motion
+        # at once, with no listener to wait for, then missed its first samples)
+        self.replans: deque[dict[str, float]] = deque(maxlen=100_000)  #: replan_stats received, with ``replans``
+        if replans:
+            self.create_subscription(Float64MultiArray, contract.REPLAN_STATS.name, self._on_replan,
+                                     offered(contract.REPLAN_STATS))
+        self.torque_pub = None  #: external_torque, created by the first :meth:`torque_listeners`
         # decoding a schedule evaluates the series: load it now, not while 1 kHz streams queue up
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.executor_ = SingleThreadedExecutor(context=self.context)
@@ -161,12 +163,16 @@ class Observer(Node):
         return starts, np.degrees(rms)
 
     def torque_listeners(self) -> int:
-        """Subscribers matched to ``external_torque`` (the simulator)."""
+        """Subscribers matched to ``external_torque`` (the simulator); the publisher is made by the first call."""
+        if self.torque_pub is None:
+            self.torque_pub = self.create_publisher(JointState, contract.EXTERNAL_TORQUE.name,
+                                                    offered(contract.EXTERNAL_TORQUE))
         return self.torque_pub.get_subscription_count()
 
     def push(self, pulses: list[tuple[float, float, float]]) -> list[str]:
         """Publish torque pulses ((start s after the motion's start, N m, duration s)) on ``external_torque``, each
-        stamped on the motion's clock from the first joint_states received; log lines saying what was sent."""
+        stamped on the motion's clock from the first joint_states received (after :meth:`torque_listeners` said the
+        simulator listens); log lines saying what was sent."""
         origin = int(self.stamps[0])
         lines = []
         for start, torque, width in pulses:
