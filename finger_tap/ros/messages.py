@@ -26,8 +26,10 @@ from finger_tap.contract import (
     COEFFICIENT_HEADER,
     COST_FIELDS,
     JOINT,
+    MAX_EXTERNAL_TORQUE,
     MUSCLE_STATE_FIELDS,
     MUSCLES,
+    REPLAN_FIELDS,
     SCHEDULE_HEADER,
     START_HEADER,
 )
@@ -125,6 +127,7 @@ def _array_message(spec: Sequence[tuple[str, int]], offset: int = 0) -> Float64M
 EXCITATION_LAYOUT = (("muscle", len(MUSCLES)),)
 MUSCLE_STATES_LAYOUT = (("muscle", len(MUSCLES)), (",".join(MUSCLE_STATE_FIELDS), len(MUSCLE_STATE_FIELDS)))
 COST_LAYOUT = ((",".join(COST_FIELDS), len(COST_FIELDS)),)
+REPLAN_LAYOUT = ((",".join(REPLAN_FIELDS), len(REPLAN_FIELDS)),)
 
 
 def excitation_message() -> Float64MultiArray:
@@ -214,6 +217,20 @@ def decode_cost(msg: Float64MultiArray) -> tuple[float, float, float]:
     """(J1, J2, J) of a ``tracking_cost`` message."""
     j1, j2, j = _check_array(msg, COST_LAYOUT)
     return float(j1), float(j2), float(j)
+
+
+def replan_message(wall_time: float, J: float, previous_J: float, boundary_time: float, published: int,
+                   dropped: int) -> Float64MultiArray:
+    """A ``replan_stats`` message (:data:`~finger_tap.contract.REPLAN_FIELDS`)."""
+    msg = _array_message(REPLAN_LAYOUT)
+    msg.data = [float(wall_time), float(J), float(previous_J), float(boundary_time), float(published),
+                float(dropped)]
+    return msg
+
+
+def decode_replan(msg: Float64MultiArray) -> dict[str, float]:
+    """``{field: value}`` of a ``replan_stats`` message."""
+    return dict(zip(REPLAN_FIELDS, (float(v) for v in _check_array(msg, REPLAN_LAYOUT)), strict=True))
 
 
 def _coefficient_payload(excitation: Excitation, start: State | None) -> tuple[list[float], int]:
@@ -346,6 +363,31 @@ def decode_joint_state(msg: JointState) -> tuple[int, float, float]:
     if not 0 <= msg.header.stamp.nanosec < NS:
         raise MessageError(f"stamp nanosec {msg.header.stamp.nanosec} outside [0, 1e9)")
     return stamp_ns(msg), float(position[0]), float(velocity[0])
+
+
+def torque_message(torque: float, stamp_ns: int = 0) -> JointState:
+    """An ``external_torque`` message: joint ``mcp``, effort = torque (N m, flexion positive) from ``stamp_ns``."""
+    msg = JointState()
+    msg.name = [JOINT]
+    msg.effort = [float(torque)]
+    set_stamp(msg, stamp_ns)
+    return msg
+
+
+def decode_torque(msg: JointState) -> tuple[int, float]:
+    """(stamp ns, torque N m) of an ``external_torque`` message: joint ``mcp``, one effort, finite and at most
+    :data:`~finger_tap.contract.MAX_EXTERNAL_TORQUE` in size; positions and velocities, if any, are ignored."""
+    names, effort = list(msg.name), list(msg.effort)
+    if names != [JOINT] or len(effort) != 1:
+        raise MessageError(f"expected joint ['{JOINT}'] with one effort, got names {names[:3]}"
+                           f"{'...' if len(names) > 3 else ''}, {len(effort)} efforts")
+    torque = effort[0]
+    if not (math.isfinite(torque) and abs(torque) <= MAX_EXTERNAL_TORQUE):
+        raise MessageError(f"external torque (effort) must be a finite number in [-{MAX_EXTERNAL_TORQUE:g}, "
+                           f"{MAX_EXTERNAL_TORQUE:g}] N m, got {torque!r}")
+    if not 0 <= msg.header.stamp.nanosec < NS or msg.header.stamp.sec < 0:
+        raise MessageError(f"stamp {msg.header.stamp.sec} s {msg.header.stamp.nanosec} ns is not a time")
+    return stamp_ns(msg), float(torque)
 
 
 def _float64_array_parses(data: bytes) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,7 +25,16 @@ from finger_tap.loop.live_cost import StreamHistory, matched_by_stamp
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Excitation, Plant, State
 from finger_tap.optim.task import Task
-from finger_tap.ros.messages import JointStream, MessageError, Rejections, decode_cost, decode_schedule
+from finger_tap.optim.tracking import rms_per_window
+from finger_tap.ros.messages import (
+    JointStream,
+    MessageError,
+    Rejections,
+    decode_cost,
+    decode_replan,
+    decode_schedule,
+    torque_message,
+)
 from finger_tap.ros.polling import drain, take_waiting
 from finger_tap.ros.qos import offered
 
@@ -35,7 +45,7 @@ HISTORY = 600_000
 class Observer(Node):
     """Records joint_states and desired_joint_states, the schedule entries and the last ``tracking_cost``."""
 
-    def __init__(self, name: str = "finger_tap_observer", capacity: int = HISTORY):
+    def __init__(self, name: str = "finger_tap_observer", capacity: int = HISTORY, replans: bool = False):
         super().__init__(name)
         self.rejections = Rejections(self.get_logger())
         self._joint_stamps = StreamHistory(capacity, 1, np.int64)
@@ -55,6 +65,13 @@ class Observer(Node):
                                  offered(contract.EXCITATION_SCHEDULE))
         self.create_subscription(Float64MultiArray, contract.TRACKING_COST.name, self._on_cost,
                                  offered(contract.TRACKING_COST))
+        # endpoints only where asked: each one more slows the discovery of the streams (a test that starts the motion
+        # at once, with no listener to wait for, then missed its first samples)
+        self.replans: deque[dict[str, float]] = deque(maxlen=100_000)  #: replan_stats received, with ``replans``
+        if replans:
+            self.create_subscription(Float64MultiArray, contract.REPLAN_STATS.name, self._on_replan,
+                                     offered(contract.REPLAN_STATS))
+        self.torque_pub = None  #: external_torque, created by the first :meth:`torque_listeners`
         # decoding a schedule evaluates the series: load it now, not while 1 kHz streams queue up
         Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)
         self.executor_ = SingleThreadedExecutor(context=self.context)
@@ -91,6 +108,12 @@ class Observer(Node):
             self.schedule = [*self.schedule[-99:], (len(self._joint_stamps), decode_schedule(msg))]
         except MessageError as exc:
             self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
+
+    def _on_replan(self, msg: Float64MultiArray) -> None:
+        try:
+            self.replans.append(decode_replan(msg))
+        except MessageError as exc:
+            self.rejections.reject(contract.REPLAN_STATS.name, exc)
 
     def _on_cost(self, msg: Float64MultiArray) -> None:
         try:
@@ -140,6 +163,35 @@ class Observer(Node):
         if stamps.size == 0:
             return None
         return int(stamps.size), math.degrees(float(np.sqrt(np.mean(error ** 2))))
+
+    def tracking_windows(self, window: float) -> tuple[np.ndarray, np.ndarray]:
+        """(window starts s from the first joint_states kept (the motion's start), RMS deg of theta - theta_d matched
+        by stamp in each window)."""
+        stamps, error = matched_by_stamp(self.stamps, self.theta, *self.desired)
+        if stamps.size == 0:
+            return np.empty(0), np.empty(0)
+        starts, rms = rms_per_window((stamps - self.stamps[0]) * 1e-9, error, window)
+        return starts, np.degrees(rms)
+
+    def torque_listeners(self) -> int:
+        """Subscribers matched to ``external_torque`` (the simulator); the publisher is made by the first call."""
+        if self.torque_pub is None:
+            self.torque_pub = self.create_publisher(JointState, contract.EXTERNAL_TORQUE.name,
+                                                    offered(contract.EXTERNAL_TORQUE))
+        return self.torque_pub.get_subscription_count()
+
+    def push(self, pulses: list[tuple[float, float, float]]) -> list[str]:
+        """Publish torque pulses ((start s after the motion's start, N m, duration s)) on ``external_torque``, each
+        stamped on the motion's clock from the first joint_states received (after :meth:`torque_listeners` said the
+        simulator listens); log lines saying what was sent."""
+        origin = int(self.stamps[0])
+        lines = []
+        for start, torque, width in pulses:
+            begin = origin + round(start * 1e9)
+            self.torque_pub.publish(torque_message(torque, begin))
+            self.torque_pub.publish(torque_message(0.0, begin + round(width * 1e9)))
+            lines.append(f"perturbation: {torque:g} N m from t = {begin * 1e-9:.3f} s for {width:g} s")
+        return lines
 
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``done()`` (True) or ``timeout`` wall seconds (False)."""
