@@ -1,15 +1,18 @@
-"""The README's ``ros2 run`` lines in any start order: one time line, the motion started on the task.
+"""The README's ``ros2 run`` lines in any start order: one time line, the motion started on the set's start.
 
-The nodes run as the README starts them (the shared parameter file, the generator with a coefficient
-file, both on the wall clock, no other flag), in either order and some seconds apart, with and
-without the optimizer. joint_states matched by stamp to desired_joint_states give the tracking;
-the first joint_states is the task's start (theta_d(0), theta_d'(0)) at a period boundary; the
-motion is the offline simulation of the same set from that start.
+The nodes run as the README starts them (the shared parameter file, the generator with the
+periodic 6 Hz coefficient file, both on the wall clock, no other flag), in either order and some
+seconds apart, with and without the optimizer; and once with the paper's 3-cycle set.
+joint_states matched by stamp to desired_joint_states give the tracking (issue 10's target: 1.5
+deg RMS over 10 s at 6 Hz); the first joint_states is the set's start (the cycle's state the file
+names, or the task's theta_d(0), theta_d'(0)) at a period boundary; the motion is the offline
+simulation of the same set from that start.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import signal
 from pathlib import Path
 
@@ -17,7 +20,8 @@ import numpy as np
 import pytest
 import rclpy
 
-from finger_tap.model import default_plant, load_coefficients
+from finger_tap.model import default_plant
+from finger_tap.model.excitation import read_coefficient_file
 from finger_tap.optim import default_task
 from finger_tap.ros.observer import Observer, compare_offline
 from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment, unique_domain_id
@@ -26,29 +30,37 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
-COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
-SIX = load_coefficients(COEFFICIENTS)
+#: The README's file: the periodic 6 Hz optimum with its cycle's start state; and the paper's 3-cycle optimum,
+#: which starts on the task (theta_d(0), theta_d'(0)) and drifts to another cycle when played on.
+PERIODIC = str(ROOT / "config" / "coefficients_6hz_periodic.yaml")
+TRANSIENT = str(ROOT / "config" / "coefficients_6hz.yaml")
 #: Simulated seconds of motion compared.
 MOTION = 10.0
+#: Issue 10's target: joint_states matched by stamp to desired_joint_states over 10 s at 6 Hz, deg RMS.
+TRACKING_TARGET = 1.5
 _SALT = iter(range(3000, 4000))
 
 
-@pytest.mark.parametrize("first, gap, optimizer", [
-    ("simulator", 0.0, False), ("simulator", 3.0, False), ("excitation_generator", 0.0, False),
-    ("excitation_generator", 3.0, True)], ids=["simulator first", "simulator 3 s first", "generator first",
-                                               "generator 3 s first, optimizer"])
-def test_any_start_order_gives_one_time_line_and_the_tasks_start(monkeypatch, tmp_path, first, gap, optimizer):
+@pytest.mark.parametrize("first, gap, optimizer, coefficients", [
+    ("simulator", 0.0, False, PERIODIC), ("simulator", 3.0, False, PERIODIC),
+    ("excitation_generator", 0.0, False, PERIODIC), ("excitation_generator", 3.0, True, PERIODIC),
+    ("excitation_generator", 0.0, False, TRANSIENT)],
+    ids=["simulator first", "simulator 3 s first", "generator first", "generator 3 s first, optimizer",
+         "generator first, 3-cycle set"])
+def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp_path, first, gap, optimizer,
+                                                                 coefficients):
     domain = unique_domain_id(next(_SALT))
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     nodes = {"simulator": NodeProcess("simulator", {}, PARAMS),
-             "excitation_generator": NodeProcess("excitation_generator", {"coefficients_file": COEFFICIENTS}, PARAMS)}
+             "excitation_generator": NodeProcess("excitation_generator", {"coefficients_file": coefficients},
+                                                 PARAMS)}
     order = [first, *(n for n in nodes if n != first)]
     rclpy.init()
     observer = Observer()
     group = ProcessGroup(tmp_path, ros_environment(domain))
     try:
-        if optimizer:  # as the README starts it, solving nothing (its solve is the generator's file here)
+        if optimizer:  # beside them, not solving: a solve's set would switch in mid-window (test_nodes_ros)
             group.start_node(NodeProcess("optimizer", {"frequency": 6.0, "solve_on_start": False}, PARAMS))
         group.start_node(nodes[order[0]])
         waited = rclpy.clock.Clock()
@@ -65,21 +77,30 @@ def test_any_start_order_gives_one_time_line_and_the_tasks_start(monkeypatch, tm
     assert all(s == 0 for s in statuses.values()), statuses
     playback = observer.schedule[0][1]
     stamps, theta = observer.stamps, observer.theta
-    # the first joint_states is the task's start, at a period boundary of the set, on the generator's clock
-    task = default_task().matching(SIX)
-    assert playback.on_boundary(int(stamps[0]))
-    assert theta[0] == 0.0 and observer.omega[0] == pytest.approx(2 * math.pi * 6.0 * 0.31, rel=1e-12)
-    assert "motion starts" in group.log("simulator")
+    excitation, named_start = read_coefficient_file(coefficients)
+    task = default_task().matching(excitation)
+    start = task.start_state(default_plant(), excitation) if named_start is None else named_start
+    # the motion starts at a period boundary of the set, on the generator's clock, from the set's start (the file's
+    # cycle state, or the task's theta_d(0), theta_d'(0)): its first joint_states, unless this subscriber matched
+    # the simulator's publisher only after it (discovery on 2 loaded cores, generator first: seconds)
+    seconds, fraction = re.search(r"motion starts at t = (\d+)\.(\d+) s", group.log("simulator")).groups()
+    began = int(seconds) * 10**9 + int(fraction.ljust(9, "0"))
+    assert playback.on_boundary(began) and began <= stamps[0] < began + 5 * 10**9, (began, stamps[0])
+    if stamps[0] == began:
+        assert theta[0] == start.theta and observer.omega[0] == start.omega
+    if named_start is None:
+        assert start.theta == 0.0 and start.omega == pytest.approx(2 * math.pi * 6.0 * 0.31, rel=1e-12)
     # one time line: every joint_states stamp is a desired_joint_states stamp
     desired = observer.desired[0]
     both = stamps[(stamps >= desired[0]) & (stamps <= desired[-1])]
-    assert both.size > 0.9 * MOTION * 1000 and set(both.tolist()) <= set(desired.tolist())
-    # the motion is the offline simulation of the set from the task's start, and tracks as it does
-    start = task.start_state(default_plant(), SIX)
-    assert start.omega == pytest.approx(2 * math.pi * 6.0 * 0.31)
-    agreement = compare_offline(default_plant(), default_task(), SIX, start, stamps, theta, 1_000_000)
-    assert agreement.difference_rms < 0.1 and agreement.missing == 0, agreement
+    assert both.size > 0.9 * (stamps[-1] - stamps[0]) * 1e-6 and set(both.tolist()) <= set(desired.tolist())
+    # the motion is the offline simulation of the set from that start, and tracks as it does
+    agreement = compare_offline(default_plant(), default_task(), excitation, start, stamps, theta, 1_000_000,
+                                start_ns=began)
+    assert agreement.difference_rms < 0.1 and agreement.missing == (stamps[0] - began) // 1_000_000, agreement
     samples, tracking = observer.tracking()
     assert samples > 0.9 * MOTION * 1000
     assert tracking == pytest.approx(agreement.offline_tracking_rms, abs=0.1)
+    if named_start is not None:  # the steady cycle: the target holds (the 3-cycle set drifts to 2 deg by 10 s)
+        assert tracking < TRACKING_TARGET, tracking
     assert np.all(np.diff(stamps) == 1_000_000)

@@ -5,8 +5,12 @@ model's ``task.*`` values. On start (``solve_on_start``) and whenever one of the
 (``ros2 param set /optimizer frequency 5.0``) a solve runs in a worker thread, so the executor
 keeps spinning; a newer request cancels the running one (``finger_tap.optim.Cancelled``). A
 value the task rejects is refused by the parameter service with the reason, and the running
-plan goes on. The result is published on the latched ``excitation_coefficients`` and written
-to ``output_file`` (default: a new file in this node's run directory under ``$ROS_HOME``).
+plan goes on. With ``periodic`` (the default) the solve is the steady cycle's (coefficients and
+the cycle's start state, :func:`~finger_tap.optim.periodic.optimize_periodic`), so the motion
+the nodes play for minutes is the one the solve scored; without it, the paper's 3-cycle problem.
+The result is published on the latched ``excitation_coefficients`` (with the start state, when
+periodic) and written to ``output_file`` (default: a new file in this node's run directory under
+``$ROS_HOME``).
 
 From ``joint_states``, ``desired_joint_states`` and ``muscle_states`` it publishes
 ``tracking_cost`` (J1, J2, J) over the last ``cost_cycles`` cycles of the set the generator
@@ -47,6 +51,8 @@ from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, save_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.optim import Cancelled, SolveSettings, optimize
+from finger_tap.optim.cycle import CycleError
+from finger_tap.optim.periodic import PeriodicSettings, optimize_periodic
 from finger_tap.optim.replan import ReplanSettings, replan
 from finger_tap.optim.task import Task, check_reachable
 from finger_tap.ros.messages import (
@@ -93,6 +99,10 @@ class Optimizer(FingerTapNode):
                                         high=1000)
         cost_rate = self.declare_rate("cost_rate", 10.0, "tracking_cost messages per wall s")
         solve_on_start = self.declare("solve_on_start", True, "solve once at start")
+        self.periodic = self.declare("periodic", True, "solve for the steady cycle (optimize --periodic: the "
+                                     "coefficients and the cycle's start state, which the generator announces and "
+                                     "the simulator starts from); false: the paper's 3 cycles from theta_d(0), whose "
+                                     "plan, played on, drifts to another cycle")
         self.closed_loop = self.declare("closed_loop", False, "re-plan from the live state ahead of period "
                                         "boundaries (paced runs); false: open loop, the set plays as it is")
         every = self.declare("replan_every", 1, "closed loop: re-plan for every this many period boundaries",
@@ -188,25 +198,34 @@ class Optimizer(FingerTapNode):
 
     def _solve(self, task: Task, cancel: threading.Event) -> None:
         """Worker thread: one solve; publish and write unless superseded."""
-        settings = SolveSettings.quick() if self.quick else None
+        progress = self.get_logger().info
         try:
-            solution = optimize(self.plant_, task, settings=settings, cancel=cancel,
-                                progress=lambda line: self.get_logger().info(line))
+            if self.periodic:
+                solution = optimize_periodic(self.plant_, task, settings=PeriodicSettings.quick() if self.quick
+                                             else None, cancel=cancel, progress=progress)
+            else:
+                solution = optimize(self.plant_, task, settings=SolveSettings.quick() if self.quick else None,
+                                    cancel=cancel, progress=progress)
         except Cancelled:
             solution = None
+        except CycleError as exc:
+            self.get_logger().error(f"no steady cycle at {task.frequency:g} Hz ({exc}): the running plan goes on")
+            return
+        start = solution.start if self.periodic and solution is not None else None
         with self._lock:
             if solution is None or cancel.is_set():
                 self.get_logger().info(f"solve for {task.frequency:g} Hz superseded")
                 return
-            self.coefficients_pub.publish(coefficients_message(solution.excitation))
+            self.coefficients_pub.publish(coefficients_message(solution.excitation, start))
             path = self._output_path(task)
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                save_coefficients(path, solution.excitation, solution.metrics())
+                save_coefficients(path, solution.excitation, solution.metrics(), start)
                 where = f", written to {path}"
             except OSError as exc:
                 where = f"; could not write {path}: {exc.strerror}"
-        self.get_logger().info(f"published {task.frequency:g} Hz coefficients: J = {solution.J:.6g} "
+        self.get_logger().info(f"published {task.frequency:g} Hz {'periodic' if start else '3-cycle'} coefficients: "
+                               f"J = {solution.J:.6g} "
                                f"(J1 {solution.J1:.4g}, J2 {solution.J2:.4g}) in {solution.solve_seconds:.1f} s"
                                + where)
 

@@ -240,11 +240,18 @@ class Agreement:
 
 
 def compare_offline(plant: Plant, task: Task, excitation: Excitation, start: State, stamps_ns: np.ndarray,
-                    theta: np.ndarray, period_ns: int) -> Agreement:
-    """Compare a live theta(t) (from the motion's start, the first stamp, at phase 0 of ``excitation``) with the
-    offline simulation of the same set from ``start``; ``period_ns`` is the publishing period (to count gaps)."""
+                    theta: np.ndarray, period_ns: int, start_ns: int | None = None) -> Agreement:
+    """Compare a live theta(t) with the offline simulation of the same set from ``start``.
+
+    The motion started at ``start_ns`` (default: the first stamp), at phase 0 of ``excitation``;
+    samples before it are not compared (a subscriber that matched late misses the first ones).
+    ``period_ns`` is the publishing period (to count gaps).
+    """
     stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
-    t = (stamps_ns - stamps_ns[0]) * 1e-9
+    origin = int(stamps_ns[0]) if start_ns is None else int(start_ns)
+    keep = stamps_ns >= origin
+    stamps_ns, theta = stamps_ns[keep], np.asarray(theta, dtype=float)[keep]
+    t = (stamps_ns - origin) * 1e-9
     task = task.matching(excitation)
     offline = task.simulate(plant, excitation, start, t_end=max(float(t[-1]), plant.simulation.time_step))
     theta_offline = np.interp(t, offline.t, offline.theta)
@@ -254,7 +261,7 @@ def compare_offline(plant: Plant, task: Task, excitation: Excitation, start: Sta
     def rms(x: np.ndarray) -> float:
         return math.degrees(float(np.sqrt(np.mean(x**2))))
 
-    expected = round((stamps_ns[-1] - stamps_ns[0]) / period_ns) + 1
+    expected = round((stamps_ns[-1] - origin) / period_ns) + 1
     return Agreement(
         samples=int(t.size), duration=float(t[-1]), live_tracking_rms=rms(np.asarray(theta) - theta_d),
         offline_tracking_rms=rms(theta_offline - theta_d), difference_rms=rms(diff),
