@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import rclpy
 
+from finger_tap.commands.bringup import AGREEMENT_LIMIT
 from finger_tap.model import default_plant, load_coefficients
 from finger_tap.optim import default_task
 from finger_tap.ros.observer import Observer, compare_offline
@@ -78,7 +79,7 @@ def test_any_start_order_gives_one_time_line_and_the_tasks_start(monkeypatch, tm
     start = task.start_state(default_plant(), SIX)
     assert start.omega == pytest.approx(2 * math.pi * 6.0 * 0.31)
     agreement = compare_offline(default_plant(), default_task(), SIX, start, stamps, theta, 1_000_000)
-    assert agreement.difference_rms < 0.1 and agreement.missing == 0, agreement
+    assert agreement.difference_rms <= AGREEMENT_LIMIT and agreement.missing == 0, agreement
     samples, tracking = observer.tracking()
     assert samples > 0.9 * MOTION * 1000
     assert tracking == pytest.approx(agreement.offline_tracking_rms, abs=0.1)
