@@ -34,7 +34,8 @@ the modelling choices (MODEL.md sections 2 and 6: not given by the paper, ours) 
   in time (earlier, longer extensor bursts; more flexor braking): the rms error grows smoothly, and
   the tracking share (1 - mu) J2 / J changes little (see Fig. 4 and the sweep table). Where the
   tracking-error criterion (10 % of the amplitude) is never failed within the sweep, the saturation
-  criterion and the knee of J2 are the ones that locate the limit. Drivers: the initial state
+  criterion locates the limit (the headline; the knee of J2, a fit to a cost that varies between
+  starts, is reported with its interval and decides no verdict). Drivers: the initial state
   (ours: theta_d(0), a = u(0), static fibres), the tendon compliance above (a compliant tendon
   stores and returns energy, which helps at high frequency), and the optimizer itself (the
   paper's GA + fmincon may have stopped at a higher local minimum; the problem has many, see
