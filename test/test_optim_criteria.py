@@ -76,19 +76,23 @@ def test_the_knee_holds_under_five_percent_noise_on_j2():
     assert len(values) >= 0.95 * len(found)  # measured 100 %
     assert np.all(np.abs(values - 6.0) <= 0.5)  # measured: all
     covered = np.mean([k.low <= 6.0 <= k.high for k in found if k is not None])
-    assert covered >= 0.85  # a 95 % interval; measured 91 % (profile intervals of a break run a little short)
+    assert covered >= 0.85  # a 95 % interval; measured 94.5 %
 
 
-def test_a_truncated_sweep_gives_the_knee_or_none_never_a_wrong_one():
+def test_a_truncated_sweep_gives_the_knee_or_mostly_none():
     two_beyond = [k for k in knees(FREQUENCIES[FREQUENCIES <= 7.0], 6.0, 0.25, 0.75) if k is not None]
-    assert len(two_beyond) >= 190 and all(abs(k.knee - 6.0) <= 0.5 for k in two_beyond)
-    for end in (6.0, 6.5):  # at most one frequency beyond the knee: it cannot be located
-        assert sum(k is not None for k in knees(FREQUENCIES[FREQUENCIES <= end], 6.0, 0.25, 0.75)) <= 10
+    assert len(two_beyond) >= 190 and all(abs(k.knee - 6.0) <= 0.5 for k in two_beyond)  # measured 200, within 0.18
+    # one frequency beyond the knee: it is at the edge of the knees tried, so mostly none; measured 9 of 200,
+    # all between 5.8 and 6 Hz
+    one_beyond = [k for k in knees(FREQUENCIES[FREQUENCIES <= 6.5], 6.0, 0.25, 0.75) if k is not None]
+    assert len(one_beyond) <= 15 and all(abs(k.knee - 6.0) <= 0.25 for k in one_beyond)
+    # none beyond: the knee cannot be seen; measured 1 of 200 (a false knee at 3.5 Hz from the noise)
+    assert sum(k is not None for k in knees(FREQUENCIES[FREQUENCIES <= 6.0], 6.0, 0.25, 0.75)) <= 10
 
 
 def test_noise_and_a_dip_are_not_a_knee():
     line = knees(FREQUENCIES, 6.0, 0.4, 0.4)
-    assert sum(k is not None for k in line) <= 10  # at most 5 % false knees; measured 2.5 %
+    assert sum(k is not None for k in line) <= 10  # at most 5 % false knees; measured 2 %
     dip = hinge_sweep(FREQUENCIES, 6.0, 0.4, 0.4)
     dip[3] = dataclasses.replace(dip[3], J2=0.8 * dip[3].J2)  # 3.5 Hz: the end of the flattest segment
     assert j2_knee(dip) is None
