@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -17,6 +17,7 @@ from finger_tap.model import Excitation, State, default_plant, linear_to_paper, 
 from finger_tap.model.muscle import fiber_velocity, tendon_force
 from finger_tap.model.parameter_file import ParameterError
 from finger_tap.model.plant import PLANT_SCHEMA, plant_from_dict
+from finger_tap.optim.task import TASK_SCHEMA, task_from_dict
 from finger_tap.ros.messages import (
     ExcitationStream,
     JointStream,
@@ -148,26 +149,39 @@ def test_coefficients_round_trip(a0, amps, phases, f, with_start, theta, omega):
         np.testing.assert_array_equal(back_start.array, start.array)
 
 
-RANGED = sorted(k for k, s in PLANT_SCHEMA.items() if not math.isinf(s.high))
+#: Every parameter with its schema entry and the reader that validates it.
+SCHEMAS = {**{k: (spec, plant_from_dict) for k, spec in PLANT_SCHEMA.items()},
+           **{k: (spec, task_from_dict) for k, spec in TASK_SCHEMA.items()}}
+RANGED = sorted(k for k, (spec, _) in SCHEMAS.items() if not math.isinf(spec.high))
 
 
 @SETTINGS
-@given(st.sampled_from(sorted(PLANT_SCHEMA)), st.floats(1e-6, 1.0))
+@given(st.sampled_from(sorted(SCHEMAS)), st.floats(1e-6, 1.0))
 def test_a_value_below_its_range_is_rejected_naming_it(key, below):
-    spec = PLANT_SCHEMA[key]
+    spec, read = SCHEMAS[key]
     value = spec.low - below * max(1.0, abs(spec.low))
-    with pytest.raises(ParameterError, match=f"'{key}' must be a finite number in"):
-        plant_from_dict({key: value})
-    edge = {key: spec.low}
+    with pytest.raises(ParameterError, match=f"'{key}' must be (an integer|a finite number) in"):
+        read({key: math.floor(value) if spec.integer else value})
     if spec.low_open:
         with pytest.raises(ParameterError, match=f"'{key}'"):
-            plant_from_dict(edge)
+            read({key: spec.low})
 
 
 @SETTINGS
 @given(st.sampled_from(RANGED), st.floats(1e-6, 1.0))
 def test_a_value_above_its_range_is_rejected_and_its_top_accepted(key, above):
-    spec = PLANT_SCHEMA[key]
-    with pytest.raises(ParameterError, match=f"'{key}' must be a finite number in"):
-        plant_from_dict({key: spec.high + above * spec.high})
+    spec, read = SCHEMAS[key]
+    value = spec.high + above * spec.high
+    with pytest.raises(ParameterError, match=f"'{key}' must be (an integer|a finite number) in"):
+        read({key: math.ceil(value) if spec.integer else value})
     assert spec.accepts(spec.high) and not spec.accepts(math.nextafter(spec.high, math.inf))
+
+
+@SETTINGS
+@given(st.sampled_from(sorted(TASK_SCHEMA)), st.floats(0.0, 1.0))
+def test_a_task_value_inside_its_range_is_taken_as_given(key, fraction):
+    spec = TASK_SCHEMA[key]
+    value = spec.low + fraction * (spec.high - spec.low)
+    value = round(value) if spec.integer else value
+    assume(value > spec.low or not spec.low_open)
+    assert getattr(task_from_dict({key: value}), key.split(".", 1)[1]) == value
