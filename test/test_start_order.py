@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import rclpy
 
+from finger_tap.commands.bringup import AGREEMENT_LIMIT
 from finger_tap.model import default_plant
 from finger_tap.model.excitation import read_coefficient_file
 from finger_tap.optim import default_task
@@ -97,7 +98,8 @@ def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp
     # the motion is the offline simulation of the set from that start, and tracks as it does
     agreement = compare_offline(default_plant(), default_task(), excitation, start, stamps, theta, 1_000_000,
                                 start_ns=began)
-    assert agreement.difference_rms < 0.1 and agreement.missing == (stamps[0] - began) // 1_000_000, agreement
+    assert agreement.difference_rms <= AGREEMENT_LIMIT, agreement
+    assert agreement.missing == (stamps[0] - began) // 1_000_000, agreement
     samples, tracking = observer.tracking()
     assert samples > 0.9 * MOTION * 1000
     assert tracking == pytest.approx(agreement.offline_tracking_rms, abs=0.1)
