@@ -14,6 +14,7 @@ import pytest
 import rclpy
 from fixtures.flood import flood_run, hostile, start, wait_for
 
+from finger_tap.commands.bringup import AGREEMENT_LIMIT
 from finger_tap.ros.observer import Observer
 from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
@@ -54,7 +55,8 @@ def test_a_5khz_flood_of_bad_commands_leaves_the_loop_intact(loop, tmp_path, kin
         f"rejected {run.published} messages (muscle_excitation: {run.published})"
     assert counted in run.log, run.log
     # the motion is the offline simulation's, and memory stayed bounded
-    assert run.agreement.difference_rms < 0.5 and run.agreement.difference_max < 0.5, run.agreement
+    # (RMS to the bring-up's limit, measured 0.04-0.06 deg under floods at load 6; at most the 0.5 deg)
+    assert run.agreement.difference_rms <= AGREEMENT_LIMIT and run.agreement.difference_max < 0.5, run.agreement
     assert run.grown < MEMORY_BOUND, f"simulator grew by {run.grown / 1e6:.0f} MB"
 
 
