@@ -36,7 +36,7 @@ from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constrain
 from finger_tap.optim.floquet import Stability, stability
 from finger_tap.optim.local import LocalSearch
 from finger_tap.optim.objective import Cancelled
-from finger_tap.optim.solve import DISTINCT, Solution, SolveSettings, optimize
+from finger_tap.optim.solve import DISTINCT, Solution, SolveSettings, _twin, optimize
 from finger_tap.optim.task import Task
 
 #: J reported for coefficients without a steady cycle (J of tapping optima is 1e-4 to 1): SLSQP's line search
@@ -199,6 +199,12 @@ def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | 
                 running = [(k, search) for k, search in enumerate(searches) if not search.done]
                 for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):
                     say(f"start {k + 1}/{len(searches)}: {summary}")
+                for k, search in running:  # a start in a better one's basin stops, as in optimize
+                    twin = None if search.done else _twin(search, [o for o in searches if o is not search], False)
+                    if twin is not None:
+                        search.stop()
+                        say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
+                            f"(J = {search.best_J:.6g}, {twin.best_J:.6g})")
         best = min(searches, key=lambda search: search.best_J)
         order = task.fourier_order
         linear = repair(best.best_x.reshape(2, -1), order)
