@@ -106,8 +106,7 @@ def test_optimize_free_writes_a_table_that_simulate_replays_to_its_metrics(tmp_p
 
 
 @pytest.mark.parametrize(("args", "field"), [
-    (("--periodic",), "--periodic needs --free"),
-    (("--free", "--seed", "1"), "--seed"),
+    (("--free", "--seed", "1"), "--seed"),  # (--periodic alone is the Fourier periodic solve: test_periodic_cli.py)
 ])
 def test_free_only_options_exit_2_with_one_line(tmp_path, args, field):
     res = finger_tap("optimize", "--frequency", "3", *args, "--out", str(tmp_path / "x.yaml"))
