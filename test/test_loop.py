@@ -101,6 +101,28 @@ def test_a_stall_restarts_the_grid_and_time_going_back_is_waited_out_unless_it_w
     assert entry.grid_origin_ns == 8 * MS and "reset" in player.events[-1]
 
 
+def test_a_time_line_far_ahead_restarts_the_motion_instead_of_holding_every_interval_between():
+    """A /clock reset to 1000 s used to hold a million intervals at once (and burst them out)."""
+    stepper = Stepper(PLANT, TASK, MS)
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, 200 * MS)
+    stepper.follow(entries[0][1])
+    stepper.receive(commands)
+    assert stepper.step()[0].stamp_ns == entries[0][1].set_origin_ns and stepper.t_ns == 201 * MS
+    stepper.take_events()
+    later = Player(TASK, MS)  # the generator's clock reset to 1000 s: a new grid there
+    later.play(SIX)
+    entries, commands = played(later, 1000 * NS + 400 * MS, start_ns=1000 * NS)
+    stepper.follow(entries[0][1])
+    assert "ahead of the motion" in stepper.take_events()[0] and not stepper.started
+    stepper.receive([Command(GENERATOR, c.sequence, c.u) for c in commands])
+    samples = stepper.step()
+    assert stepper.counts["lost"] == 0 and stepper.counts["held"] == 0
+    assert samples[0].stamp_ns == entries[0][1].set_origin_ns and len(samples) == len(commands) + 1
+    np.testing.assert_array_equal(samples[0].state, entries[0][1].start_state(TASK, PLANT).array)
+
+
 @pytest.mark.parametrize("request_at_ms, boundary_ns", [(500, 501 * MS), (501, MS + round(4 * NS / 6)),
                                                          (502, MS + round(4 * NS / 6))],
                          ids=["just before", "exactly at", "just after"])

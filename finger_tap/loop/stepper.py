@@ -47,6 +47,10 @@ from finger_tap.model.simulation import integrate_held
 from finger_tap.optim.task import Task
 
 NS = 1_000_000_000
+#: A new grid whose origin is further ahead of the motion than this is a restart of the time line (a clock reset,
+#: another generator), not lost commands: the motion restarts at its next period boundary instead of holding the
+#: last command over every interval between (a /clock reset to 1000 s held a million intervals at once), ns.
+RESTART_JUMP_NS = 5 * NS
 #: Before the motion starts, a boundary that falls between samples is accepted within half a sample once
 #: this much of the schedule has gone by without one on the sample grid, ns.
 START_PATIENCE_NS = 2 * NS
@@ -126,6 +130,11 @@ class Stepper:
                 self.events.append(f"the generator's time line restarted {-jump * 1e-9:.3f} s behind the motion "
                                    "(its clock went backwards?): its commands are late until they pass "
                                    f"t = {self.t_ns * 1e-9:.6f} s")
+            elif jump > RESTART_JUMP_NS:
+                self.events.append(f"the generator's time line restarted {jump * 1e-9:.3f} s ahead of the motion "
+                                   "(its clock was reset?): the motion restarts at its next period boundary")
+                self.x = None
+                self._waiting_since = None
             self.next_sequence = playback.first_sequence
 
     def free_run(self, source: str, first_sequence: int, stamp_ns: int) -> None:
