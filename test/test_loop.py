@@ -15,7 +15,7 @@ import pytest
 
 from finger_tap.loop.playback import CLOCK_RESET_NS, NS, Player
 from finger_tap.loop.simulator_loop import FIRST_COMMAND_RETRY_NS, STALE_NS, SimulatorLoop
-from finger_tap.loop.stepper import Command, Stepper
+from finger_tap.loop.stepper import OTHER_PROCESS, Command, Stepper
 from finger_tap.model import default_plant, load_coefficients
 from finger_tap.optim import default_task
 
@@ -225,6 +225,23 @@ def test_lost_commands_are_held_over_and_foreign_ones_rejected():
     assert stepper.counts["lost"] == 5 and stepper.counts["foreign"] == 50 and stepper.counts["late"] == 10
     assert [s.stamp_ns for s in samples] == list(range(samples[0].stamp_ns, samples[-1].stamp_ns + 1, MS))
     assert any("rejecting muscle_excitation from '/someone_else'" in e for e in stepper.take_events())
+
+
+def test_commands_from_another_process_are_foreign_before_discovery_names_either_node():
+    """A foreign flood's sequence numbers overtake the generator's: unnamed, they used to be taken as its own."""
+    from dataclasses import replace
+
+    player = Player(TASK, MS)
+    player.play(SIX)
+    entries, commands = played(player, 200 * MS)
+    stepper = Stepper(PLANT, TASK, MS)
+    stepper.follow(replace(entries[0][1], source=""))  # the schedule's publisher not named yet either
+    own = [Command("", c.sequence, c.u) for c in commands]  # the schedule's process, unnamed
+    other = [Command(OTHER_PROCESS + "0a1b", 150 + k, (1.0, 1.0)) for k in range(100)]  # ahead of the generator's
+    stepper.receive(own[:100] + other + own[100:])
+    samples = stepper.step()
+    assert stepper.counts["foreign"] == 100 and stepper.counts["lost"] == 0 and stepper.counts["late"] == 0
+    assert all(s.command != (1.0, 1.0) for s in samples) and len(samples) == len(own) + 1
 
 
 def test_states_are_published_on_the_desired_grid_and_reset_restarts_at_a_boundary():

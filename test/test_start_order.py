@@ -94,7 +94,8 @@ def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp
     # one time line: every joint_states stamp is a desired_joint_states stamp
     desired = observer.desired[0]
     both = stamps[(stamps >= desired[0]) & (stamps <= desired[-1])]
-    assert both.size > 0.9 * (stamps[-1] - stamps[0]) * 1e-6 and set(both.tolist()) <= set(desired.tolist())
+    overlap_ms = (min(stamps[-1], desired[-1]) - max(stamps[0], desired[0])) * 1e-6  # either may be matched late
+    assert overlap_ms > 5000 and both.size > 0.9 * overlap_ms and set(both.tolist()) <= set(desired.tolist())
     # the motion is the offline simulation of the set from that start, and tracks as it does
     agreement = compare_offline(default_plant(), default_task(), excitation, start, stamps, theta, 1_000_000,
                                 start_ns=began)

@@ -47,6 +47,9 @@ from finger_tap.model.simulation import integrate_held
 from finger_tap.optim.task import Task
 
 NS = 1_000_000_000
+#: Prefix of a source name for a publisher known only to be in another process than the schedule's (discovery has
+#: not named it yet): its commands are foreign from the first one.
+OTHER_PROCESS = "?"
 #: A new grid whose origin is further ahead of the motion than this is a restart of the time line (a clock reset,
 #: another generator), not lost commands: the motion restarts at its next period boundary instead of holding the
 #: last command over every interval between (a /clock reset to 1000 s held a million intervals at once), ns.
@@ -187,7 +190,8 @@ class Stepper:
             p = self.playback
             if p is None:
                 break  # wait for the schedule: it says when each command holds
-            if c.source and p.source and c.source != p.source:  # '' is a name discovery has not brought yet
+            if c.source and c.source != p.source and (p.source or c.source.startswith(OTHER_PROCESS)):
+                # '' is a name discovery has not brought yet (the schedule's process)
                 self.queue.popleft()
                 self._reject_foreign(c.source)
                 continue

@@ -29,13 +29,13 @@ from std_srvs.srv import Trigger
 from finger_tap import contract
 from finger_tap.errors import InputError
 from finger_tap.loop.simulator_loop import Output, SimulatorLoop
-from finger_tap.loop.stepper import Sample, Stepper
+from finger_tap.loop.stepper import OTHER_PROCESS, Sample, Stepper
 from finger_tap.model import Excitation
 from finger_tap.model.simulation import integrate_held, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.nodes.robot_description import publish_robot_description
-from finger_tap.ros.graph import PublisherNames, full_name
+from finger_tap.ros.graph import PublisherNames, full_name, participant
 from finger_tap.ros.messages import (
     ExcitationStream,
     JointStream,
@@ -194,8 +194,16 @@ class Simulator(FingerTapNode):
         self._publish(Output(info=stepper.take_events()))
         return response
 
+    def _source_of(self, info: dict) -> str:
+        """The node that sent a command. Before discovery names it: '' if it is the schedule's process, else the
+        other process's GID prefix (a foreign flood is rejected from its first message, not accepted as late)."""
+        name = self._sources.of(info)
+        if name or self._schedule_info is None or participant(info) == participant(self._schedule_info):
+            return name
+        return OTHER_PROCESS + participant(info).hex()
+
     def _decode(self, batch: list[tuple[bytes, dict]]):
-        commands, errors = self._excitations.decode(batch, self._sources.of)
+        commands, errors = self._excitations.decode(batch, self._source_of)
         for error in errors:  # dropped: the last good command stays held
             self.rejections.reject(contract.MUSCLE_EXCITATION.name, error)
         return commands

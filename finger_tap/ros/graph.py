@@ -12,6 +12,11 @@ from rclpy.node import Node
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
 
+def participant(info: dict) -> bytes:
+    """The DDS participant (the process) a message's publisher belongs to: the 12-byte prefix of its GID."""
+    return bytes((info.get("publisher_gid") or {}).get("data", b""))[:12]
+
+
 def full_name(namespace: str, name: str) -> str:
     """``/ns/name`` of a node."""
     return namespace.rstrip("/") + "/" + name
