@@ -317,20 +317,21 @@ def test_paced_physics_follows_the_commands_up_to_the_clock_and_holds_when_they_
     out = loop.on_tick(wall + 10 * MS, 0)
     assert out.samples[-1].stamp_ns == out.clock_ns + MS == 12 * MS  # not beyond the clock
     # this node stalled for 600 ms: /clock jumps, but the generator has not seen it yet, so nothing is held
-    out = loop.on_tick(wall + STALE_NS + 100 * MS, 0)
+    stall = wall + 610 * MS
+    out = loop.on_tick(stall, 0)
     assert loop.stepper.counts["held"] == 0 and out.samples[-1].stamp_ns == 51 * MS
     batch = player.due(out.clock_ns)  # the generator answers the jump with every sample due
     loop.on_commands([Command(GENERATOR, 51 + k, tuple(u)) for k, u in enumerate(batch.excitation)], wall)
-    out = loop.on_tick(wall + STALE_NS + 102 * MS, 0)
+    out = loop.on_tick(stall + 2 * MS, 0)
     assert loop.stepper.counts["held"] == 0 and out.samples[-1].stamp_ns == batch.stamps[-1] + MS
     # then the generator is gone: ticks every 2 ms find the next command missing; after STALE_NS the last
     # one holds, up to the clock, and keeps holding
-    ticks = list(range(wall + STALE_NS + 104 * MS, wall + 2 * STALE_NS + 200 * MS, 2 * MS))
+    ticks = list(range(stall + 4 * MS, stall + STALE_NS + 100 * MS, 2 * MS))
     held = [loop.on_tick(tick, 0) and loop.stepper.counts["held"] for tick in ticks]
     first = next(i for i, n in enumerate(held) if n)
-    missing_from = wall + STALE_NS + 102 * MS  # the tick that used the last command found the next one due
+    missing_from = stall + 2 * MS  # the tick that used the last command found the next one due
     assert ticks[first] - missing_from > STALE_NS >= ticks[first - 1] - missing_from
-    assert all(held[first:]) and held[-1] > 0.9 * (ticks[-1] - ticks[0]) // MS
+    assert all(held[first:]) and held[-1] > 0.9 * (ticks[-1] - ticks[first]) // MS
     assert loop.stepper.t_ns + MS > loop.clock_ns
 
 

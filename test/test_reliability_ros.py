@@ -44,7 +44,8 @@ def loop(monkeypatch, tmp_path):
 
 #: Known failures (issue 11 stays open for them), measured on a quiet 2-core machine.
 HUGE_FLOOD = pytest.mark.xfail(reason="80 kB messages at 5 kHz fill the shared-memory transport: the generator's "
-                               "commands came late and 1058 intervals were held (0.5 s rule)", strict=False)
+                               "commands came late and 1058 intervals were held (0.5 s hold rule)",
+                               strict=False)
 FOREIGN_CLOCK = pytest.mark.xfail(reason="a /clock from 1000 s down, beside the simulator's: the lockstep loop "
                                   "recovered in one of two runs", strict=False)
 

@@ -32,8 +32,9 @@ from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import Command, Sample, Stepper
 
 NS = 1_000_000_000
-#: Paced: with the next command due but missing for this long (wall), the last one is held and time goes on, ns.
-STALE_NS = NS // 2
+#: Paced: with the next command due but missing for this long (wall), the last one is held and time goes on, ns
+#: (0.5 s held 13-795 intervals on 2 cores during a cold start or a flood: a starved generator, not a gone one).
+STALE_NS = 2 * NS
 #: Paced: simulation time re-anchors to the wall clock when it falls this far behind, ns.
 MAX_LAG_NS = NS
 #: Before the first command: with the generator matched but no command for this long (wall), /clock moves on
