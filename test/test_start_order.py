@@ -102,7 +102,7 @@ def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp
     assert agreement.difference_rms <= AGREEMENT_LIMIT, agreement
     assert agreement.missing == (stamps[0] - began) // 1_000_000, agreement
     samples, tracking = observer.tracking()
-    assert samples > 0.9 * MOTION * 1000
+    assert samples > 0.9 * overlap_ms  # matched by stamp over the span both streams were seen
     assert tracking == pytest.approx(agreement.offline_tracking_rms, abs=0.1)
     if named_start is not None:  # the steady cycle: the target holds (the 3-cycle set drifts to 2 deg by 10 s)
         assert tracking < TRACKING_TARGET, tracking
