@@ -243,6 +243,8 @@ class Simulator(FingerTapNode):
             f"{counts['intervals']} command intervals: {counts['held']} held for lack of commands, {counts['lost']} "
             f"lost in transport, {counts['late']} late, {counts['foreign']} from another publisher, "
             f"{counts['before_start']} before the motion started; {counts['torques']} external torques")
+        self.get_logger().info(f"{self._excitations.never_arrived} muscle_excitation messages never arrived "
+                               "(missing from their publishers' sequence numbers)")
         super().close()
 
 

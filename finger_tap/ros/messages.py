@@ -154,11 +154,38 @@ class ExcitationStream:
     from a hand-typed ``ros2 topic pub``, a malformed one) is deserialized and checked by
     :func:`decode_excitation`, which also gives the reason for a rejection. A message far
     larger than a command is rejected without deserializing it.
+
+    Every message taken, valid or not, is tallied by its publisher (GID) and publication sequence
+    number, so :attr:`never_arrived` says how many a publisher sent between its first and last
+    message seen that this reader never got (dropped in transport, or by a full reader history
+    under a flood): a rejection count then adds up to what was published.
     """
+
+    #: Publishers tallied at most (a bound on the memory many short-lived publishers could take); others pass
+    #: untallied.
+    MAX_PUBLISHERS = 64
 
     def __init__(self) -> None:
         self.layout = FixedLayout(excitation_message(), [("data[0]", "<d"), ("data[1]", "<d")])
         self.size = self.layout.size  #: bytes per message
+        self._tally: dict[bytes, list[int]] = {}  #: per publisher GID: first and last sequence number, messages
+
+    @property
+    def never_arrived(self) -> int:
+        """Messages missing from the sequence numbers of every tallied publisher, between its first and last."""
+        return sum(max(0, last - first + 1 - taken) for first, last, taken in self._tally.values())
+
+    def _count(self, info: dict, sequence: object) -> None:
+        """Tally one message of the publisher of ``info``."""
+        if not isinstance(sequence, int) or sequence < 1:
+            return
+        gid = bytes((info.get("publisher_gid") or {}).get("data", b""))
+        tally = self._tally.get(gid)
+        if tally is None:
+            if len(self._tally) < self.MAX_PUBLISHERS:
+                self._tally[gid] = [sequence, sequence, 1]
+            return
+        tally[0], tally[1], tally[2] = min(tally[0], sequence), max(tally[1], sequence), tally[2] + 1
 
     def encode(self, u: np.ndarray) -> list[bytes]:
         """Serialized messages of the (n, 2) excitations ``u`` (flexor, extensor)."""
@@ -171,12 +198,13 @@ class ExcitationStream:
         commands: list[Command] = []
         errors: list[MessageError] = []
         for data, info in raw:  # plain Python: about 1 us a message; a wake-up brings one to a few hundred
+            sequence = info.get("publication_sequence_number")
+            self._count(info, sequence)
             try:
                 u = self._values(data)
             except MessageError as exc:
                 errors.append(exc)
                 continue
-            sequence = info.get("publication_sequence_number")
             if not isinstance(sequence, int) or sequence < 1:
                 errors.append(MessageError("no publication sequence number from the middleware"))
                 continue
