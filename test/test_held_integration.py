@@ -1,6 +1,8 @@
 """Zero-order-hold integration of sampled commands (the simulator node's step), against the scalar step and
 the continuous excitation it samples."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -48,3 +50,22 @@ def test_midpoint_samples_held_converge_to_the_continuous_excitation():
 def test_commands_must_be_pairs():
     with pytest.raises(ValueError):
         integrate_held(PLANT.packed, np.zeros(6), np.zeros(3), 1, STEP)
+
+
+def test_every_caller_reaches_one_compiled_kernel_whatever_its_arrays_flags():
+    """The stepper passes a writable copy of the plant, the warm-ups the read-only original: two signatures had
+    the simulator compile the whole model inside its first timed step on a cold cache (its commands held)."""
+    code = """
+import numpy as np
+from finger_tap.model import default_plant, static_start
+from finger_tap.model.simulation import _integrate_held, integrate_held
+plant = default_plant()
+x0 = static_start(plant, 0.0, 2.0, (0.1, 0.1)).array
+frozen = np.zeros((3, 2)); frozen.setflags(write=False)
+first = integrate_held(plant.packed, x0, np.zeros((3, 2)), 2, 0.0005)
+for packed, x, u in [(plant.packed.copy(), x0.copy(), frozen), (plant.packed, first[-1], [[0.1, 0.1]])]:
+    integrate_held(packed, x, u, 2, 0.0005)
+print(len(_integrate_held.signatures))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.split() == ["1"], out.stdout + out.stderr

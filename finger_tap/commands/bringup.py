@@ -31,6 +31,7 @@ from finger_tap.contract import MAX_EXTERNAL_TORQUE
 from finger_tap.errors import InputError
 from finger_tap.model import Plant, load_coefficients
 from finger_tap.model.parameter_file import default_parameters_path
+from finger_tap.model.simulation import load_stream_kernels
 from finger_tap.optim.task import Task
 from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
 
@@ -187,20 +188,6 @@ def _checked_arguments(args: argparse.Namespace, task: Task) -> tuple[float, flo
     return duration, frequency
 
 
-def _warm_compiled_model() -> None:
-    """Compile the kernels the nodes use into numba's file cache here, once: on a cold cache the three nodes
-    compiled them at once on 2 cores, and the starved generator's commands came late."""
-    import numpy as np
-
-    from finger_tap.model import Excitation, default_plant, static_start
-    from finger_tap.model.simulation import integrate_held, muscle_outputs
-
-    plant = default_plant()
-    u = Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)[0]
-    start = static_start(plant, 0.0, 0.0, u)
-    muscle_outputs(plant, integrate_held(plant.packed, start.array, np.zeros((1, 2)), 2, 0.0005))
-
-
 def run(args: argparse.Namespace) -> int:
     plant, task = problem_from(args)
     duration, frequency = _checked_arguments(args, task)
@@ -223,7 +210,8 @@ def run(args: argparse.Namespace) -> int:
                            quick=args.quick, run_dir=args.run_dir, listeners=2 + (recorder is not None),
                            recorder="recorder" if recorder is not None and record is not None else "",
                            closed_loop=args.closed_loop, replan_every=args.replan_every)
-    _warm_compiled_model()
+    # compiled here once: on a cold cache the three nodes compiled at once on 2 cores and the generator starved
+    load_stream_kernels(plant, 2, plant.simulation.time_step)
     stop = _Stop()
     # rclpy only here: the other subcommands (and the launch file) must not need it to start
     import rclpy

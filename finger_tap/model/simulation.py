@@ -28,7 +28,7 @@ from finger_tap.model.dynamics import joint_torque, rk4_step
 from finger_tap.model.excitation import Excitation
 from finger_tap.model.muscle import contraction, musculotendon_length
 from finger_tap.model.plant import Plant
-from finger_tap.model.state import State, _static_start
+from finger_tap.model.state import State, _static_start, static_start
 
 
 @dataclass(frozen=True)
@@ -261,10 +261,18 @@ def integrate_held(packed: np.ndarray, x0: np.ndarray, commands: np.ndarray, sub
 
     ``commands`` (n, 2) are (u_flexor, u_extensor), each held over its interval, from state
     ``x0`` (6,); ``packed`` is :attr:`Plant.packed` (packed once by the caller: a
-    stream integrator calls this for every batch of commands it receives).
+    stream integrator calls this for every batch of commands it receives) or a writable copy of it.
+
+    The arrays reach the kernel with one set of flags whoever calls (``packed`` read-only,
+    ``x0`` and ``commands`` writable): numba compiles once per set, and a stepper passing its
+    writable plant copy compiled the whole model again inside its first timed step (1-2 s on
+    a cold cache, the loop's commands held meanwhile).
     """
-    commands = np.ascontiguousarray(commands, dtype=float).reshape(-1, 2)
-    return _integrate_held(packed, np.asarray(x0, dtype=float), commands, int(substeps), float(h))
+    if packed.flags.writeable:
+        packed = packed.view()
+        packed.setflags(write=False)
+    commands = np.require(commands, float, ("C", "W")).reshape(-1, 2)
+    return _integrate_held(packed, np.require(x0, float, ("C", "W")), commands, int(substeps), float(h))
 
 
 @njit(cache=True, error_model="numpy")
@@ -288,7 +296,19 @@ def _muscle_outputs(p, states):
 
 def muscle_outputs(plant: Plant, states: np.ndarray):
     """(fiber_velocity (n, 2) m/s, tendon_force (n, 2) N, muscle_torque (n,) N m) of states (n, 6)."""
-    return _muscle_outputs(plant.packed, np.ascontiguousarray(states, dtype=float).reshape(-1, 6))
+    return _muscle_outputs(plant.packed, np.require(states, float, ("C", "W")).reshape(-1, 6))
+
+
+def load_stream_kernels(plant: Plant, substeps: int, h: float) -> None:
+    """Load the compiled kernels a command stream's integrator calls (the excitation series, the static start,
+    held-command integration of ``substeps`` RK4 steps of ``h`` s, the muscle outputs) before its timed loop.
+
+    On a cold numba cache this compiles them into the file cache (tens of seconds on 2 cores),
+    where the other processes find them.
+    """
+    u = Excitation(1.0, np.zeros(3), np.zeros(3)).evaluate(0.0)[0]
+    start = static_start(plant, 0.0, 0.0, u)
+    muscle_outputs(plant, integrate_held(plant.packed, start.array, np.zeros((1, 2)), substeps, h))
 
 
 #: Steps integrated per segment of a long run: its memory (excitation basis, states) is about 30 MB at most.

@@ -30,8 +30,7 @@ from finger_tap import contract
 from finger_tap.errors import InputError
 from finger_tap.loop.simulator_loop import Output, SimulatorLoop
 from finger_tap.loop.stepper import OTHER_PROCESS, Sample, Stepper
-from finger_tap.model import Excitation
-from finger_tap.model.simulation import integrate_held, muscle_outputs
+from finger_tap.model.simulation import load_stream_kernels, muscle_outputs
 from finger_tap.nodes.common import FingerTapNode, main_for
 from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.nodes.robot_description import publish_robot_description
@@ -89,8 +88,7 @@ class Simulator(FingerTapNode):
         self.loop = SimulatorLoop(stepper, real_time_factor=rtf, publish_clock=publish_clock,
                                   window_ns=round(NS * window))
         # load the compiled model (and the series of a start state) now, not in the first timed wake-up
-        rest = task.start_state(plant, Excitation(1.0, np.zeros(3), np.zeros(3), task.amplitude))
-        muscle_outputs(plant, integrate_held(plant.packed, rest.array, np.zeros((1, 2)), stepper.substeps, stepper.h))
+        load_stream_kernels(plant, stepper.substeps, stepper.h)
 
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES.name, offered(contract.JOINT_STATES))
         self.muscle_pub = self.create_publisher(Float64MultiArray, contract.MUSCLE_STATES.name,
