@@ -143,7 +143,9 @@ def j2_knee_estimate(records: Sequence[CaseRecord], level: float = KNEE_LEVEL) -
     best = hinge_fit(f, y, float(knees[np.argmin(rss)]), knee_fitted=True)
     if not best.steeper(level):
         return None
-    inside = knees[rss <= best.rss * (1 + stats.f.ppf(1 - level, 1, best.dof) / best.dof)]
+    # the bound on the grid's own residuals, so the best knee is always inside (an exact fit's refitted residual
+    # came out below its grid value by rounding, and left the interval empty)
+    inside = knees[rss <= rss.min() * (1 + stats.f.ppf(1 - level, 1, best.dof) / best.dof)]
     low, high = float(inside.min()), float(inside.max())
     if low <= knees[0] or high >= knees[-1]:
         return None
