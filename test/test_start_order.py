@@ -103,7 +103,11 @@ def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp
     assert agreement.missing == (stamps[0] - began) // 1_000_000, agreement
     samples, tracking = observer.tracking()
     assert samples > 0.9 * overlap_ms  # matched by stamp over the span both streams were seen
-    assert tracking == pytest.approx(agreement.offline_tracking_rms, abs=0.1)
+    # tracked as the offline motion tracks over that same span (the 3-cycle set drifts: a later span tracks worse)
+    seen = (stamps >= desired[0]) & (stamps <= desired[-1])
+    same_span = compare_offline(default_plant(), default_task(), excitation, start, stamps[seen], theta[seen],
+                                1_000_000, start_ns=began)
+    assert tracking == pytest.approx(same_span.offline_tracking_rms, abs=0.1)
     if named_start is not None:  # the steady cycle: the target holds (the 3-cycle set drifts to 2 deg by 10 s)
         assert tracking < TRACKING_TARGET, tracking
     assert np.all(np.diff(stamps) == 1_000_000)
