@@ -12,6 +12,7 @@ Coefficient arrays here are (..., 2, 2K + 1), rows flexor and extensor.
 
 from __future__ import annotations
 
+import time
 from functools import lru_cache
 
 import numpy as np
@@ -95,14 +96,29 @@ def least_distance(G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
     return -residual[:n] / residual[-1]
 
 
+def _extrema(u: np.ndarray, rows: np.ndarray, minima: bool) -> np.ndarray:
+    """The rows of the boolean mask ``rows`` where u, both muscles' periodic grids in time order (the rows of
+    :func:`constraint_matrix`), has a local minimum (``minima``) or maximum in time."""
+    v = (u if minima else -u).reshape(2, -1)
+    extreme = (v <= np.roll(v, 1, axis=1)) & (v <= np.roll(v, -1, axis=1))
+    return np.flatnonzero(extreme.ravel() & rows)
+
+
 def project(x: np.ndarray, metric: np.ndarray, check: np.ndarray, lower: float,
-            margin: float = 1e-11) -> np.ndarray | None:
-    """The point nearest x with lower <= u <= 1 on the grid of ``check`` (u = check @ x), in a metric.
+            margin: float = 1e-11, give_up: float | None = None) -> np.ndarray | None:
+    """The point nearest x with lower <= u <= 1 on the grid of ``check`` (u = check @ x, the rows of
+    :func:`constraint_matrix`), in a metric.
 
     Distance |M^-1 (x' - x)| for the columns of ``metric`` M, i.e. x' = x + M w with w
     shortest (M = the Gauss-Newton scaling S makes this the feasible point that costs least
-    J to first order). Bounds are tightened by ``margin``; None if infeasible.
-    Exact, unlike :func:`repair` (which rescales the whole waveform).
+    J to first order). Bounds are tightened by ``margin``; None if infeasible, or if a pass is still
+    to run at ``give_up`` (a ``time.perf_counter()`` value, if given: a re-plan's deadline).
+
+    Exact, unlike :func:`repair` (which rescales the whole waveform): the least-distance problem
+    is solved on the grid's local extrema near or past a bound, and on those of any row still
+    violated after it, until none is; the nearest point of a relaxation that satisfies every row
+    is the nearest point of all of them. (Every row near a bound, thousands on the fine grid of a re-plan
+    whose SLSQP step overshot, took NNLS 50-370 ms; the extrema are tens.)
     """
     x = np.asarray(x, dtype=float).ravel()
     u = check @ x
@@ -110,9 +126,10 @@ def project(x: np.ndarray, metric: np.ndarray, check: np.ndarray, lower: float,
     if u.min() >= lo and u.max() <= hi:
         return x
     CM = check @ metric
-    rows_lo = np.flatnonzero(u < lo + 1e-3)
-    rows_hi = np.flatnonzero(u > hi - 1e-3)
-    for _ in range(8):
+    rows_lo, rows_hi = _extrema(u, u < lo + 1e-3, True), _extrema(u, u > hi - 1e-3, False)
+    for _ in range(64):  # each pass adds at least one row
+        if give_up is not None and time.perf_counter() >= give_up:
+            return None
         G = np.vstack([CM[rows_lo], -CM[rows_hi]])
         h = np.concatenate([lo - u[rows_lo], u[rows_hi] - hi])
         w = least_distance(G, h)
@@ -120,8 +137,8 @@ def project(x: np.ndarray, metric: np.ndarray, check: np.ndarray, lower: float,
             return None
         new = x + metric @ w
         v = check @ new
-        more_lo = np.setdiff1d(np.flatnonzero(v < lo - 1e-13), rows_lo)
-        more_hi = np.setdiff1d(np.flatnonzero(v > hi + 1e-13), rows_hi)
+        more_lo = np.setdiff1d(_extrema(v, v < lo - 1e-13, True), rows_lo)
+        more_hi = np.setdiff1d(_extrema(v, v > hi + 1e-13, False), rows_hi)
         if more_lo.size == 0 and more_hi.size == 0:
             return new
         rows_lo, rows_hi = np.union1d(rows_lo, more_lo), np.union1d(rows_hi, more_hi)

@@ -86,9 +86,10 @@ class LocalSearch:
         u = self.check @ (self.x if x is None else x)
         return (u < lower - VIOLATION) | (u > 1.0 + VIOLATION)
 
-    def round(self, deadline: float | None = None) -> str:
+    def round(self, deadline: float | None = None, give_up: float | None = None) -> str:
         """Run one SLSQP round, its iterations stopped at ``deadline`` (a ``time.perf_counter()`` value) if
-        given; returns a one-line summary."""
+        given, its projection onto the fine grid at ``give_up`` (the round then keeps the iterate it started
+        from); returns a one-line summary."""
         constraints = np.vstack([self.grid, self.check[self._exchanged]])
         raw, nit, scaling = _slsqp_round(self.objective, self.x, constraints, self.lower, self.iterations, deadline,
                                          self.step_bound)
@@ -96,8 +97,8 @@ class LocalSearch:
         self.rounds_run += 1
         self.sqp_iterations += nit
         self._exchanged |= self._violations(self.lower, raw)
-        candidate = project(raw, scaling.matrix, self.check, self.lower)
-        if candidate is None:  # cannot happen for a feasible start (the start itself is feasible)
+        candidate = project(raw, scaling.matrix, self.check, self.lower, give_up=give_up)
+        if candidate is None:  # out of time (a feasible start is always in reach: the start itself is feasible)
             candidate = self.x
         J_new = self.objective.cost(candidate)
         gain = (self.J - J_new) / self.J if self.J > 0 else 0.0

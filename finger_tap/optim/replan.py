@@ -7,8 +7,9 @@ answer in bounded time. :func:`replan` optimizes the 30 coefficients for the hor
 local stage's rounds (:class:`~finger_tap.optim.local.LocalSearch`: exact gradients in the
 Gauss-Newton scaling, every kept iterate feasible on the fine grid), warm: the previous
 optimum already uses the range below a_min, so only the last phase (0 <= u <= 1) runs.
-When the deadline comes, the rounds stop after their current SLSQP iteration and the best
-feasible plan so far is returned: never worse than the previous excitation from that state.
+When the deadline comes, the rounds stop after their current SLSQP iteration (a projection
+still running is dropped) and the best feasible plan so far is returned: never worse than the
+previous excitation from that state.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ from finger_tap.optim.task import Task
 #: Share of the time budget kept for the SLSQP iteration under way at the stop, the round's projection and
 #: the plan's evaluation (measured: docs/OPTIMIZATION.md, "Re-planning").
 RESERVE = 0.15
+#: Share of the time budget kept for the plan's evaluation alone: a round's projection still running then is
+#: dropped and the round keeps its start (a projection onto the fine grid took up to 70 ms after an SLSQP step
+#: far past the bounds).
+EVALUATION_RESERVE = 0.05
 #: The BLAS libraries, found once (threadpool_limits scans the process's libraries on every call: 14 ms
 #: measured under load, a third of a re-plan's budget).
 _BLAS = ThreadpoolController()
@@ -92,8 +97,9 @@ def _replan(plant: Plant, task: Task, previous: Excitation, start: State, deadli
                          constraint_matrix(order, FINE_FACTOR), iterations=s.iterations, rounds=s.rounds,
                          tolerance=s.tolerance, relaxed=True)
     stop = deadline - RESERVE * float(deadline_s)  # the last iteration, projection and evaluation fit after it
+    give_up = deadline - EVALUATION_RESERVE * float(deadline_s)  # a projection not done by then is dropped
     while not search.done and time.perf_counter() < stop:
-        search.round(deadline=stop)
+        search.round(deadline=stop, give_up=give_up)
     x = search.best_x.reshape(2, -1)
     J1, J2, J = (float(v[0]) for v in objective.terms(search.best_x))
     return Plan(
