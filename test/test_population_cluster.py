@@ -155,3 +155,19 @@ def test_interrupt_keeps_finished_subjects_and_resume_skips_them(space, baseline
     other.write_text(SPACE.replace("[45, 60]", "[45, 61]"))
     changed = subprocess.run(_command(other, tmp_path, "--resume"), capture_output=True, text=True, timeout=60)
     assert changed.returncode == 2 and "another plan" in changed.stderr and "space" in changed.stderr
+
+
+def test_a_local_clusters_workers_run_one_numba_thread_from_a_script_that_loaded_numba(tmp_path):
+    """A script that imports finger_tap's numerics at its top: its spawned workers import it (and numba) again
+    before any plugin runs, so only the environment they start with can make them single-threaded (two workers
+    on two cores ran four threads: 1.58x the throughput of one)."""
+    script = tmp_path / "study.py"
+    script.write_text("import json\n"
+                      "from finger_tap.model import default_plant\n"
+                      "from finger_tap.population.runner import dask_client\n"
+                      "from finger_tap.population.worker import state\n"
+                      "if __name__ == '__main__':\n"
+                      "    with dask_client(2) as client:\n"
+                      "        print(json.dumps(sorted(s['numba_threads'] for s in client.run(state).values())))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert out.returncode == 0 and json.loads(out.stdout.splitlines()[-1]) == [1, 1], out.stdout + out.stderr

@@ -29,33 +29,46 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+#: Dask settings of the workers this process starts (a LocalCluster's; a remote cluster's workers are started with
+#: ``NUMBA_NUM_THREADS=1`` by whoever starts them: docs/POPULATION.md). Dask also sets the environment variables in
+#: this process, where numba is already loaded.
+WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.NUMBA_NUM_THREADS": 1,
+                 "distributed.worker.profile.enabled": False}
+
+
 @contextlib.contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
     """A connected ``distributed.Client``: to ``scheduler``, or to a new LocalCluster of ``workers`` processes.
 
     Either way every worker runs :class:`WarmUp` (also those that join later or are restarted).
     """
+    import dask
     from distributed import Client, LocalCluster
 
-    if scheduler is not None:
+    # for the workers of a LocalCluster, including those restarted after a crash (so for as long as the client
+    # lives): one numba thread each, set before the process starts (numba reads it at import; with its default
+    # of one per core, two workers on two cores ran four threads: 1.58x the throughput of one worker); and no
+    # statistical profiler sampling the task's thread every 10 ms
+    with dask.config.set(WORKER_CONFIG):
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError) as exc:
+                raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+            cluster = None
+        else:
+            # no dashboard; the scheduler's own HTTP endpoints (health, metrics) on a free port of 127.0.0.1
+            cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+            client = Client(cluster)
         try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        cluster = None
-    else:
-        # no dashboard; the scheduler's own HTTP endpoints (health, metrics) on a free port of 127.0.0.1, not 8787
-        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
-                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-        client = Client(cluster)
-    try:
-        client.register_plugin(WarmUp())
-        yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            client.register_plugin(WarmUp())
+            yield client
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def run_subjects(client, problem: Problem, subjects: Sequence[Subject], out: Path, tag: str,

@@ -2,8 +2,10 @@
 
 :class:`WarmUp` is a worker plugin: the scheduler runs its ``setup`` on every worker that joins,
 including one the nanny restarts after a crash, before the worker takes tasks. It sets
-``NUMBA_NUM_THREADS=1`` (a worker is one core; numba reads it at import, so this module imports
-nothing of numba or finger_tap's numerics at top level), then solves a tiny problem in a thread
+``NUMBA_NUM_THREADS=1`` where numba is not loaded yet (a worker is one core; numba reads it at
+import, so this module imports nothing of numba or finger_tap's numerics at top level; a
+LocalCluster's workers get it before they start, :data:`~finger_tap.population.runner.WORKER_CONFIG`,
+as distributed imports numba first), then solves a tiny problem in a thread
 (the worker's event loop keeps answering the scheduler) so that every kernel a subject uses is
 loaded from numba's on-disk cache, or compiled into it, once per worker process: a task then
 finds them loaded (:func:`loaded_kernels` stays the same across tasks; tested).
@@ -59,7 +61,7 @@ def state() -> dict[str, float | int]:
 
     import finger_tap
 
-    return {**_STATE, "kernels_now": loaded_kernels(), "numba_threads": numba.config.NUMBA_NUM_THREADS,
+    return {**_STATE, "kernels_now": loaded_kernels(), "numba_threads": numba.get_num_threads(),
             "pid": os.getpid(), "package": str(Path(finger_tap.__file__).resolve())}
 
 
