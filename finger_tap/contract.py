@@ -20,9 +20,10 @@ as given; header values come first, counted by ``layout.data_offset``):
 - ``excitation_schedule``: header :data:`SCHEDULE_HEADER` (the generator's sample grid and the set's phase 0,
   below), then an ``excitation_coefficients`` payload (its own header and coefficients).
 - ``tracking_cost``: dim ``J1,J2,J`` (3): effort, tracking and total cost over the last cycles.
-- ``replan_stats``: dim :data:`REPLAN_FIELDS` (6): one closed-loop re-plan: its wall time (s), its
+- ``replan_stats``: dim :data:`REPLAN_FIELDS` (7): one closed-loop re-plan: its wall time (s), its
   predicted J and the playing set's J from the same state over the same horizon, the boundary it
-  was made for (s, the generator's clock), and the optimizer's published and dropped (late) counts so far.
+  was made for (s, the generator's clock), and the optimizer's published, dropped (late) and kept
+  (no better than the playing set over the periods after it: not sent) counts so far.
 
 The schedule says when each command holds: the command published as message number
 ``first_sequence + k`` of the generator's ``muscle_excitation`` publisher (the DDS publication
@@ -46,7 +47,7 @@ MUSCLE_STATE_FIELDS = ("excitation", "activation", "fiber_length", "fiber_veloci
 #: Entries of ``tracking_cost``.
 COST_FIELDS = ("J1", "J2", "J")
 #: Entries of ``replan_stats``.
-REPLAN_FIELDS = ("wall_time", "J", "previous_J", "boundary_time", "published", "dropped")
+REPLAN_FIELDS = ("wall_time", "J", "previous_J", "boundary_time", "published", "dropped", "kept")
 #: Header of ``excitation_coefficients``: frequency (Hz), amplitude (rad).
 COEFFICIENT_HEADER = ("frequency", "amplitude")
 #: Optional start state after :data:`COEFFICIENT_HEADER` (rad, rad/s, 1, 1, m, m).

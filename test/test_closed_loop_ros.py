@@ -7,36 +7,13 @@ import signal
 from pathlib import Path
 
 import pytest
-import rclpy
 from test_nodes_ros import start, wait_motion
-
-from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 PERIODIC = str(Path(__file__).resolve().parents[1] / "config" / "coefficients_6hz_periodic.yaml")
+OBSERVER_OPTIONS = {"replans": True}  #: the loop fixture's Observer (test/conftest.py) takes replan_stats
 
 
-@pytest.fixture
-def loop(monkeypatch, tmp_path):
-    """(ProcessGroup, Observer taking replan_stats) on a domain of its own; everything is stopped afterwards."""
-    domain = unique_domain_id(4321)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
-    rclpy.init()
-    observer = Observer(replans=True)
-    try:
-        yield group, observer
-    finally:
-        group.stop(signal.SIGKILL, grace=1.0)
-        observer.close()
-        rclpy.try_shutdown()
-
-
-@pytest.mark.xfail(reason="closed loop, first cut (issue 12 open): on a quiet machine a plan made for the boundary at "
-                   "3.667 s switched in at 2.001 s (the optimizer's simulation time ran ahead of the generator's)",
-                   strict=False)
 def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path):
     group, observer = loop
     start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=PERIODIC, closed_loop=True)
@@ -47,7 +24,7 @@ def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path
     assert stats, "no replan_stats"
     last = stats[-1]
     # one message per finished re-plan (one dropped before it could start sends none)
-    assert last["published"] + last["dropped"] >= len(stats)
+    assert last["published"] + last["dropped"] + last["kept"] >= len(stats)
     assert all(r["wall_time"] > 0 and math.isfinite(r["J"]) for r in stats)
     # the motion starts from the file's periodic start state, announced with the set
     assert observer.schedule[0][1].start is not None

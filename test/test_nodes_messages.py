@@ -273,10 +273,10 @@ def test_external_torque_needs_the_joint_and_one_effort():
 def test_replan_stats_round_trip_and_reject_nan():
     from finger_tap.ros.messages import decode_replan, replan_message
 
-    msg = deserialize_message(serialize_message(replan_message(0.031, 0.009, 0.0095, 10.5, 12, 1)),
+    msg = deserialize_message(serialize_message(replan_message(0.031, 0.009, 0.0095, 10.5, 12, 1, 3)),
                               Float64MultiArray)
     assert decode_replan(msg) == {"wall_time": 0.031, "J": 0.009, "previous_J": 0.0095, "boundary_time": 10.5,
-                                  "published": 12.0, "dropped": 1.0}
+                                  "published": 12.0, "dropped": 1.0, "kept": 3.0}
     msg.data[1] = math.nan
     with pytest.raises(MessageError, match="non-finite"):
         decode_replan(msg)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -31,23 +30,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
 COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
 _SALT = iter(range(1000))
-
-
-@pytest.fixture
-def loop(monkeypatch, tmp_path):
-    """(ProcessGroup, Observer) on a domain of its own; everything is stopped afterwards."""
-    domain = unique_domain_id(next(_SALT))
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
-    rclpy.init()
-    observer = Observer()
-    try:
-        yield group, observer
-    finally:
-        group.stop(signal.SIGKILL, grace=1.0)
-        observer.close()
-        rclpy.try_shutdown()
 
 
 #: A topic each node publishes once it is up (its imports done, its node created).

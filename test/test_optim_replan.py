@@ -80,3 +80,19 @@ def test_bad_inputs_are_input_errors(problem):
         replan(plant, task, previous, start, 0.0)
     with pytest.raises(InputError):
         replan(plant, task, previous, State(np.full(6, np.nan)), 0.05)
+
+
+def test_a_plan_is_kept_only_if_it_costs_less_than_the_previous_set_over_the_judged_horizon(problem):
+    """Judged over 3 periods by the plain simulator; over its own horizon a plan is never worse, so it is sent."""
+    plant, task, previous, start = problem
+    T = task.period
+    judged = replan(plant, task, previous, start, 5.0, start_time=T0, judge_horizon=3 * T)
+    J_plan = _simulated_cost(plant, task, judged.excitation if not judged.kept_previous else Excitation.from_linear(
+        task.frequency, replan(plant, task, previous, start, 5.0, start_time=T0).excitation.linear), start, T0, 3 * T)
+    J_previous = _simulated_cost(plant, task, previous, start, T0, 3 * T)
+    assert judged.judged == pytest.approx((J_plan, J_previous), rel=1e-9)
+    assert judged.kept_previous == (not J_plan < J_previous)
+    if judged.kept_previous:
+        assert judged.excitation is previous
+    own = replan(plant, task, previous, start, 5.0, start_time=T0, judge_horizon=T)
+    assert not own.kept_previous and own.judged == pytest.approx((own.J, own.previous_cost), rel=1e-9)

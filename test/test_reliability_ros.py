@@ -12,35 +12,15 @@ import signal
 
 import numpy as np
 import pytest
-import rclpy
 from fixtures.flood import flood_run, hostile, start, wait_for
 
 from finger_tap.commands.bringup import AGREEMENT_LIMIT
-from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-_SALT = iter(range(2000, 3000))
 #: Resident memory a flood may add to the simulator, bytes: the polled queue holds 2000 messages
 #: (finger_tap.ros.qos.POLLED), 160 MB of 10000-value arrays, plus the middleware's own buffers.
 MEMORY_BOUND = 300e6
-
-
-@pytest.fixture
-def loop(monkeypatch, tmp_path):
-    domain = unique_domain_id(next(_SALT))
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
-    rclpy.init()
-    observer = Observer()
-    try:
-        yield group, observer
-    finally:
-        group.stop(signal.SIGKILL, grace=1.0)
-        observer.close()
-        rclpy.try_shutdown()
 
 
 #: Known failures (issue 11 stays open for them), measured on a quiet 2-core machine.

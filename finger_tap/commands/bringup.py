@@ -90,9 +90,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--closed-loop", action="store_true",
                    help="the optimizer re-plans from the live state ahead of every period boundary (needs "
                         "--coefficients, ideally a periodic optimum, and a paced run)")
-    p.add_argument("--replan-every", type=int, default=1, metavar="N",
-                   help="with --closed-loop: re-plan for every N-th period boundary, starting 0.9 N periods ahead "
-                        "(default 1)")
+    p.add_argument("--replan-every", type=int, default=3, metavar="N",
+                   help="with --closed-loop: re-plan for every N-th period boundary over N periods, starting 0.9 N "
+                        "periods ahead (default 3)")
     p.add_argument("--require-rms", type=float, metavar="DEG",
                    help=f"exit with status 1 if the tracking RMS of any {WINDOW:g} s window from {SETTLE:g} s on "
                         "exceeds DEG")
@@ -121,7 +121,7 @@ def perturbations(values: list[str], duration: float) -> list[tuple[float, float
 def node_processes(*, params_file: str, frequency: float, coefficients: str | None = None,
                    real_time_factor: float = 1.0, rate: float = 1000.0, publish_rate: float = 1000.0,
                    quick: bool = False, run_dir: str = "runs/bringup", listeners: int = 0,
-                   recorder: str = "", closed_loop: bool = False, replan_every: int = 1) -> list[NodeProcess]:
+                   recorder: str = "", closed_loop: bool = False, replan_every: int = 3) -> list[NodeProcess]:
     """The nodes of a bring-up (and of the launch file), in start order; one entry per process.
 
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
@@ -340,5 +340,5 @@ def _replan_lines(observer: Observer) -> None:
     wall = np.array([r["wall_time"] for r in stats]) * 1e3
     last = stats[-1]
     print(f"re-plans               {len(stats)} received, {last['published']:.0f} published, {last['dropped']:.0f} "
-          f"dropped late; wall time p50 {np.percentile(wall, 50):.1f} ms, p99 {np.percentile(wall, 99):.1f} ms, "
+          f"dropped late, {last['kept']:.0f} kept the playing set; wall time p50 {np.percentile(wall, 50):.1f} ms, p99 {np.percentile(wall, 99):.1f} ms, "
           f"max {wall.max():.1f} ms")

@@ -68,7 +68,7 @@ class Scheduler:
         self.lead_ns = int(lead_ns)
         self.margin_ns = int(margin_ns)
         self.planned: set[int] = set()  #: boundaries a re-plan was started for
-        self.counts: Counter[str] = Counter()  #: started, published, dropped_late
+        self.counts: Counter[str] = Counter()  #: started, published, dropped_late, kept (by the optimizer node)
 
     def target(self, playback: Playback, now_ns: int) -> Target | None:
         """The boundary to re-plan for now (its re-plan not started yet, its first sample within ``lead_ns``), or None.

@@ -68,6 +68,9 @@ from finger_tap.ros.messages import (
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 from finger_tap.ros.qos import MONITOR, offered
 
+#: A re-plan is sent only if, played for its horizon and this many periods more from the predicted state, it costs
+#: less than the playing set (one-period plans judged on their own horizon drove the finger to 59 deg RMS).
+JUDGED_PERIODS = 2
 #: The closed loop's re-plan budget besides its deadline: short rounds, so a round ends near the deadline (measured
 #: at load 9 from a 2 rad/s disturbance at 6 Hz: p50 186 ms and J 0.047 -> 0.011 with these, 717 ms and no gain
 #: with ReplanSettings(), docs/STEADY_STATE.md).
@@ -105,10 +108,11 @@ class Optimizer(FingerTapNode):
                                      "plan, played on, drifts to another cycle")
         self.closed_loop = self.declare("closed_loop", False, "re-plan from the live state ahead of period "
                                         "boundaries (paced runs); false: open loop, the set plays as it is")
-        every = self.declare("replan_every", 1, "closed loop: re-plan for every this many period boundaries",
-                             low=1, high=100)
-        lead = self.declare("replan_lead", 0.12, "closed loop: start a re-plan this long before its boundary",
-                            unit="s", low=0.01, high=10.0)
+        every = self.declare("replan_every", 3, "closed loop: re-plan for every this many period boundaries, over "
+                             "as many periods (one-period plans are no better than the set over the periods after "
+                             "them)", low=1, high=100)
+        lead = self.declare("replan_lead", 0.45, "closed loop: start a re-plan this long before its boundary (about "
+                            "0.9 replan_every periods)", unit="s", low=0.01, high=10.0)
         margin = self.declare("replan_margin", 0.01, "closed loop: a plan published later than this before its "
                               "boundary is late (dropped)", unit="s", low=0.0, high=1.0)
         self.parameters_done()
@@ -318,15 +322,17 @@ class Optimizer(FingerTapNode):
             if left <= 0.0:
                 self.scheduler.in_time(target, target.first_sample_ns)  # counted as dropped
                 return
+            horizon = self.scheduler.every * task.period
             plan = replan(self.plant_, task, playback.excitation, start, left, start_time=target.phase,
-                          horizon=self.scheduler.every * task.period, settings=REPLAN)
-            published = self.scheduler.in_time(target, self._sim_now())
-            if published:
+                          horizon=horizon, settings=REPLAN, judge_horizon=horizon + JUDGED_PERIODS * task.period)
+            if plan.kept_previous:  # no better than the playing set over the periods after it: nothing to switch
+                self.scheduler.counts["kept"] += 1
+            elif self.scheduler.in_time(target, self._sim_now()):
                 self.coefficients_pub.publish(coefficients_message(plan.excitation))
             counts = self.scheduler.counts
             self.replan_pub.publish(replan_message(plan.seconds, plan.J, plan.previous_cost,
                                                    target.boundary_ns * 1e-9, counts["published"],
-                                                   counts["dropped_late"]))
+                                                   counts["dropped_late"], counts["kept"]))
         except (InputError, ValueError) as exc:  # an observation off the grid, a state the model rejects
             self.get_logger().warning(f"re-plan for t = {target.boundary_ns * 1e-9:.3f} s skipped: {exc}",
                                       throttle_duration_sec=5.0)
@@ -339,7 +345,8 @@ class Optimizer(FingerTapNode):
         if self.closed_loop:
             c = self.scheduler.counts
             self.get_logger().info(f"closed loop: {c['started']} re-plans started, {c['published']} published, "
-                                   f"{c['dropped_late']} dropped late")
+                                   f"{c['dropped_late']} dropped late, {c['kept']} no better than the playing set "
+                                   f"over {JUDGED_PERIODS} more periods (not sent)")
         super().close()
 
 

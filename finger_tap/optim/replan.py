@@ -14,14 +14,17 @@ previous excitation from that state.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from finger_tap.errors import InputError
 from finger_tap.model import Excitation, Plant, State
+from finger_tap.optim.batch import BatchSimulator
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constraint_matrix, period_grid, repair
 from finger_tap.optim.local import LocalSearch
 from finger_tap.optim.objective import Objective
@@ -65,20 +68,36 @@ class Plan:
     constraint_violation: float  #: max excursion of u outside [0, 1] on the 10x finer grid
     converged: bool  #: the rounds ended by their schedule (False: the deadline stopped them)
     seconds: float  #: wall time, s
+    #: J of the plan and of the previous excitation over ``judge_horizon`` from the same state (NaN if not judged)
+    judged: tuple[float, float] = (math.nan, math.nan)
+    kept_previous: bool = False  #: judged no better than the previous excitation: the plan is the previous one
 
 
 def replan(plant: Plant, task: Task, previous: Excitation, start: State, deadline_s: float, *,
            start_time: float = 0.0, horizon: float | None = None, settings: ReplanSettings | None = None,
-           cancel: threading.Event | None = None) -> Plan:
+           cancel: threading.Event | None = None, judge_horizon: float | None = None) -> Plan:
     """The best feasible plan for ``task`` over [start_time, start_time + horizon] (s; default one period)
     from ``start``, warm-started at ``previous`` (any frequency: its coefficients are reused as a shape
     over one period, like :func:`~finger_tap.optim.optimize`'s ``initial``), returned within about
     ``deadline_s`` seconds of the call. Raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set.
+
+    With ``judge_horizon`` (s, longer than ``horizon``) the plan is kept only if playing it for that
+    long from ``start`` costs less than playing ``previous`` (a plan best over its own horizon may
+    leave the finger where the periods after it cost more: with none of that judged, one-period
+    re-plans drove the live finger from 0.5 to 59 deg RMS); otherwise the plan is ``previous``.
     """
     clock = time.perf_counter()
     with _BLAS.limit(limits=1, user_api="blas"):  # small dense algebra: see optimize
-        return _replan(plant, task, previous, start, clock + float(deadline_s), clock, start_time, horizon,
+        plan = _replan(plant, task, previous, start, clock + float(deadline_s), clock, start_time, horizon,
                        settings or ReplanSettings(), cancel)
+        if judge_horizon is None:
+            return plan
+        judge = BatchSimulator(plant, task, start, start_time, float(judge_horizon))
+        candidates = np.stack([plan.excitation.linear, previous.linear])  # what the generator would play
+        J_plan, J_previous = (float(v) for v in judge.costs(candidates)[2])
+        kept = not J_plan < J_previous
+        return replace(plan, excitation=previous if kept else plan.excitation, judged=(J_plan, J_previous),
+                       kept_previous=kept, seconds=time.perf_counter() - clock)
 
 
 def _replan(plant: Plant, task: Task, previous: Excitation, start: State, deadline: float, clock: float,

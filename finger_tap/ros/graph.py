@@ -1,10 +1,15 @@
 """Who published a message: publisher GIDs (from rclpy's MessageInfo) to node names, through the ROS graph.
 
 Discovery may know an endpoint before it knows its node's name (rmw then reports
-``_NODE_NAME_UNKNOWN_``): such an answer is not kept, and the next lookup asks again.
+``_NODE_NAME_UNKNOWN_``): such an answer is not kept, and a lookup of that publisher asks again
+once :attr:`PublisherNames.RETRY` has passed.
 """
 
 from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
 
 from rclpy.node import Node
 
@@ -23,23 +28,40 @@ def full_name(namespace: str, name: str) -> str:
 
 
 class PublisherNames:
-    """Node names of the publishers of one topic, by GID; the graph is asked again only for an unknown GID."""
+    """Node names of the publishers of one topic, by GID; the graph is asked again for an unknown GID at most
+    every :attr:`RETRY` seconds (a flood from a publisher discovery has not named would otherwise cost a graph
+    query per message)."""
 
-    def __init__(self, node: Node, topic: str):
+    RETRY = 0.2  #: s between graph queries for a GID the graph did not name
+    MAX_UNNAMED = 256  #: GIDs remembered as unnamed at most (the oldest are forgotten first)
+
+    def __init__(self, node: Node, topic: str, clock: Callable[[], float] = time.monotonic):
         self._node = node
         self._topic = topic
+        self._clock = clock  #: s, monotonic
         self._names: dict[bytes, str] = {}
+        self._unnamed: dict[bytes, float] = {}  #: GID -> clock time the graph may be asked again
 
     def of(self, info: dict) -> str:
         """The full name of the node whose publisher sent the message of ``info`` ('' if the graph has none yet)."""
         gid = info.get("publisher_gid") or {}
         key = bytes(gid.get("data", b""))
         name = self._names.get(key)
-        if name is None:
-            for endpoint in self._node.get_publishers_info_by_topic(self._topic):
-                if UNKNOWN not in endpoint.node_name:
-                    self._names[bytes(endpoint.endpoint_gid)] = full_name(endpoint.node_namespace, endpoint.node_name)
-            name = self._names.get(key, "")
+        if name is not None:
+            return name
+        now = self._clock()
+        if now < self._unnamed.get(key, -math.inf):
+            return ""
+        for endpoint in self._node.get_publishers_info_by_topic(self._topic):
+            if UNKNOWN not in endpoint.node_name:
+                self._names[bytes(endpoint.endpoint_gid)] = full_name(endpoint.node_namespace, endpoint.node_name)
+        name = self._names.get(key, "")
+        if name:
+            self._unnamed.pop(key, None)
+        else:
+            if len(self._unnamed) >= self.MAX_UNNAMED:
+                del self._unnamed[next(iter(self._unnamed))]
+            self._unnamed[key] = now + self.RETRY
         return name
 
     def nodes(self) -> list[str]:

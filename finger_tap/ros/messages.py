@@ -248,11 +248,11 @@ def decode_cost(msg: Float64MultiArray) -> tuple[float, float, float]:
 
 
 def replan_message(wall_time: float, J: float, previous_J: float, boundary_time: float, published: int,
-                   dropped: int) -> Float64MultiArray:
+                   dropped: int, kept: int) -> Float64MultiArray:
     """A ``replan_stats`` message (:data:`~finger_tap.contract.REPLAN_FIELDS`)."""
     msg = _array_message(REPLAN_LAYOUT)
     msg.data = [float(wall_time), float(J), float(previous_J), float(boundary_time), float(published),
-                float(dropped)]
+                float(dropped), float(kept)]
     return msg
 
 
