@@ -340,5 +340,6 @@ def _replan_lines(observer: Observer) -> None:
     wall = np.array([r["wall_time"] for r in stats]) * 1e3
     last = stats[-1]
     print(f"re-plans               {len(stats)} received, {last['published']:.0f} published, {last['dropped']:.0f} "
-          f"dropped late, {last['kept']:.0f} kept the playing set; wall time p50 {np.percentile(wall, 50):.1f} ms, p99 {np.percentile(wall, 99):.1f} ms, "
+          f"dropped late, {last['kept']:.0f} kept the playing set; wall time p50 {np.percentile(wall, 50):.1f} ms, "
+          f"p99 {np.percentile(wall, 99):.1f} ms, "
           f"max {wall.max():.1f} ms")
