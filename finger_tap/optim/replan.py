@@ -70,7 +70,9 @@ class Plan:
     seconds: float  #: wall time, s
     #: J of the plan and of the previous excitation over ``judge_horizon`` from the same state (NaN if not judged)
     judged: tuple[float, float] = (math.nan, math.nan)
-    kept_previous: bool = False  #: judged no better than the previous excitation: the plan is the previous one
+    #: judged no better than the previous excitation: ``excitation`` is the previous one (J, J1 and J2 stay the
+    #: optimized plan's over the horizon; ``judged`` says why it was not kept)
+    kept_previous: bool = False
 
 
 def replan(plant: Plant, task: Task, previous: Excitation, start: State, deadline_s: float, *,
