@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from test_nodes_ros import COEFFICIENTS, loop, start, wait_motion  # noqa: F401 (loop is a fixture)
+from test_nodes_ros import COEFFICIENTS, start, wait_motion
 
 from finger_tap import contract
 from finger_tap.ros.messages import torque_message
@@ -22,7 +22,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_bad_torques_are_counted_and_a_good_one_moves_the_finger(loop, tmp_path):  # noqa: F811
+def test_bad_torques_are_counted_and_a_good_one_moves_the_finger(loop, tmp_path):
     group, observer = loop
     start(group, observer, tmp_path, ("excitation_generator",), coefficients=COEFFICIENTS)
     wait_motion(observer, group, 0.3)
