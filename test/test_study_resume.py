@@ -168,3 +168,18 @@ def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
             proc.kill()
     assert out.splitlines()[0].startswith("resuming") and "1 of " in out.splitlines()[0], out
     assert cases()[0] == finished[0]
+
+
+@pytest.mark.slow
+def test_the_reference_tension_case_is_solved_when_the_sweep_stops_below_its_frequency():
+    """`finger-tap study --max-frequency 2` crashed at the 6 Hz reference-tension case: it took the sweep's 6 Hz
+    record, which such a sweep does not have."""
+    from finger_tap.model import default_plant
+    from finger_tap.optim import SolveSettings, default_task
+    from finger_tap.optim.records import StudyResults
+    from finger_tap.optim.study import REFERENCE_TENSION, Case, solve_case
+
+    results = StudyResults(plan={})
+    case = Case("specific_tension", 6.0, 0.31)
+    record = solve_case(default_plant(), default_task(), case, results, SolveSettings.quick())
+    assert case.matches(record) and record.specific_tension == REFERENCE_TENSION and record.J > 0

@@ -172,9 +172,11 @@ def _coarse_first(frequencies: tuple[float, ...]) -> list[float]:
 
 
 def solve_case(plant: Plant, task: Task, case: Case, results: StudyResults, settings: SolveSettings) -> CaseRecord:
-    """One case's record: the sweep's own at the reference tension, else a solve continued from its neighbours."""
-    if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION:
-        return dataclasses.replace(results.at("sweep", case.frequency), specific_tension=REFERENCE_TENSION)
+    """One case's record: the sweep's own at the reference tension (where the sweep has that frequency), else a
+    solve continued from its neighbours."""
+    same = results.at("sweep", case.frequency) if case.group == "specific_tension" else None
+    if same is not None and case.specific_tension == REFERENCE_TENSION:
+        return dataclasses.replace(same, specific_tension=REFERENCE_TENSION)
     plant, task = case.problem(plant, task)
     initial = continuation(plant, task, _neighbours(results, case))
     solution = optimize(plant, task, settings=settings, initial=initial)
