@@ -56,6 +56,7 @@ from finger_tap.io.completeness import Completeness
 from finger_tap.io.mcap_bag import QosOffer
 from finger_tap.io.share import share_file
 from finger_tap.nodes.recorder_link import PROGRESS, PROGRESS_QOS, STOPPED, progress_text
+from finger_tap.ros.graph import publisher_gid
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
 
 #: The finger_tap topic contract, relative to the node's namespace except /clock.
@@ -216,7 +217,7 @@ class Recorder(Node):
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self.failed is not None:
             return
-        gid = bytes((info.get("publisher_gid") or {}).get("data", b""))
+        gid = publisher_gid(info)
         sequence = int(info.get("publication_sequence_number") or 0)
         if not self.completeness.seen(topic, gid, sequence):
             return  # delivered again (a latched message to a new subscription)

@@ -17,9 +17,14 @@ from rclpy.node import Node
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
 
+def publisher_gid(info: dict) -> bytes:
+    """The GID of the publisher that sent a message (b'' if the middleware gave none), from its MessageInfo."""
+    return bytes((info.get("publisher_gid") or {}).get("data", b""))
+
+
 def participant(info: dict) -> bytes:
     """The DDS participant (the process) a message's publisher belongs to: the 12-byte prefix of its GID."""
-    return bytes((info.get("publisher_gid") or {}).get("data", b""))[:12]
+    return publisher_gid(info)[:12]
 
 
 def full_name(namespace: str, name: str) -> str:
@@ -44,8 +49,7 @@ class PublisherNames:
 
     def of(self, info: dict) -> str:
         """The full name of the node whose publisher sent the message of ``info`` ('' if the graph has none yet)."""
-        gid = info.get("publisher_gid") or {}
-        key = bytes(gid.get("data", b""))
+        key = publisher_gid(info)
         name = self._names.get(key)
         if name is not None:
             return name

@@ -38,6 +38,7 @@ from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import Command
 from finger_tap.model import CoefficientError, Excitation, State
 from finger_tap.ros.fixed_layout import FixedLayout
+from finger_tap.ros.graph import publisher_gid
 
 #: Largest array this package decodes (a coefficient set of order 50 with every header); longer is rejected.
 MAX_VALUES = 2 + len(START_HEADER) + len(SCHEDULE_HEADER) + 2 * 101
@@ -179,7 +180,7 @@ class ExcitationStream:
         """Tally one message of the publisher of ``info``."""
         if not isinstance(sequence, int) or sequence < 1:
             return
-        gid = bytes((info.get("publisher_gid") or {}).get("data", b""))
+        gid = publisher_gid(info)
         tally = self._tally.get(gid)
         if tally is None:
             if len(self._tally) < self.MAX_PUBLISHERS:
