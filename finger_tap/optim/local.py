@@ -99,8 +99,9 @@ class LocalSearch:
         self._exchanged |= self._violations(self.lower, raw)
         candidate = project(raw, scaling.matrix, self.check, self.lower, give_up=give_up)
         if candidate is None:  # out of time (a feasible start is always in reach: the start itself is feasible)
-            candidate = self.x
-        J_new = self.objective.cost(candidate)
+            candidate, J_new = self.x, self.J  # its cost is known: no simulation on a deadline's last milliseconds
+        else:
+            J_new = self.objective.cost(candidate)
         gain = (self.J - J_new) / self.J if self.J > 0 else 0.0
         if gain > 0 or not self._feasible:  # an infeasible start: feasibility comes first
             self.x, self.J, self._feasible = candidate, J_new, True
