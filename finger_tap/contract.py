@@ -16,7 +16,11 @@ as given; header values come first, counted by ``layout.data_offset``):
   (5); units 1, 1, m, m/s (negative shortening), N.
 - ``excitation_coefficients``: header :data:`COEFFICIENT_HEADER` (frequency Hz, amplitude rad), optionally
   followed by the start state :data:`START_HEADER` (the six states at phase 0; absent: the task's start),
-  then dims ``muscle`` (2) x ``paper_coefficient`` (2K + 1): [A0, A1..AK, B1..BK] per muscle.
+  optionally followed by :data:`BOUNDARY_HEADER` (the period boundary of the playing set the set was made
+  for, a closed-loop re-plan: played from there or dropped; absent: the next boundary), then dims
+  ``muscle`` (2) x ``paper_coefficient`` (2K + 1): [A0, A1..AK, B1..BK] per muscle. The header's length
+  (``data_offset``: 2, 4, 8 or 10) says which optional parts it holds; without a layout only 2 and 8
+  are told apart.
 - ``excitation_schedule``: header :data:`SCHEDULE_HEADER` (the generator's sample grid and the set's phase 0,
   below), then an ``excitation_coefficients`` payload (its own header and coefficients).
 - ``tracking_cost``: dim ``J1,J2,J`` (3): effort, tracking and total cost over the last cycles.
@@ -52,6 +56,8 @@ REPLAN_FIELDS = ("wall_time", "J", "previous_J", "boundary_time", "published", "
 COEFFICIENT_HEADER = ("frequency", "amplitude")
 #: Optional start state after :data:`COEFFICIENT_HEADER` (rad, rad/s, 1, 1, m, m).
 START_HEADER = tuple(f"start_{name}" for name in STATE_NAMES)
+#: Optional boundary after the start state (or after :data:`COEFFICIENT_HEADER`): s and ns on the generator's clock.
+BOUNDARY_HEADER = ("boundary_sec", "boundary_nanosec")
 #: Largest |external torque| the simulator accepts, N m: about three times the flexor's greatest isometric torque
 #: (310.5 N x 0.01 m) and 350 times gravity's on the finger; a larger one is an error, rejected and counted.
 MAX_EXTERNAL_TORQUE = 10.0

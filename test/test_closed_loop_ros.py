@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import signal
 from pathlib import Path
 
@@ -14,9 +15,6 @@ PERIODIC = str(Path(__file__).resolve().parents[1] / "config" / "coefficients_6h
 OBSERVER_OPTIONS = {"replans": True}  #: the loop fixture's Observer (test/conftest.py) takes replan_stats
 
 
-@pytest.mark.xfail(reason="issue 12 open: a plan that reaches the generator after its boundary's first sample is "
-                   "played from the next boundary (made for 8.001 s, switched in at 8.168 s on a quiet machine): the "
-                   "coefficients carry no boundary, so the generator cannot drop it", strict=False)
 def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path):
     group, observer = loop
     start(group, observer, tmp_path, ("excitation_generator", "optimizer"), coefficients=PERIODIC, closed_loop=True)
@@ -36,6 +34,9 @@ def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path
     steps = zip(stats, counts[:-1], counts[1:], strict=True)
     published = {round(r["boundary_time"] * 1e9) for r, before, after in steps if after > before}
     switches = [p.set_origin_ns for _, p in observer.schedule[1:]]
-    assert len(switches) <= last["published"]
     assert all(any(abs(s - b) <= 1 for b in published) for s in switches), (switches, sorted(published))
+    # the generator played each published plan at its boundary or dropped it: late, or for a boundary not playing
+    dropped = re.search(r"dropped: (\d+) late, (\d+) off", group.log("excitation_generator"))
+    late, off = (int(v) for v in dropped.groups()) if dropped else (0, 0)
+    assert len(switches) + late + off <= last["published"]
     assert "re-plans started" in group.log("optimizer")

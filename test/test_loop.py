@@ -164,6 +164,49 @@ def test_a_boundary_between_samples_goes_to_the_sample_whose_middle_is_past_it()
                                atol=1e-15)
 
 
+def test_a_set_made_for_a_boundary_starts_there_or_is_dropped_never_a_period_late():
+    """6 Hz from 1 ms: boundaries at 1 + 166.67 k ms. A re-plan names its boundary: it starts there even with
+    another boundary before it; once that boundary's first sample went out, or off the set's boundaries, it is
+    dropped and counted, and the running set plays on."""
+    player = Player(TASK, MS)
+    player.play(SIX)
+    player.due(MS)
+    player.due(100 * MS)
+    third = MS + round(3 * NS / 6)  # 501 ms: the third boundary, two boundaries ahead
+    assert player.play(TWO, boundary_ns=third)
+    batch = player.due(700 * MS)
+    (switch,) = batch.announcements
+    assert switch.set_origin_ns == third and switch.excitation is TWO  # not the next boundary (167.67 ms)
+    k = int(np.searchsorted(batch.stamps, third))
+    np.testing.assert_allclose(batch.excitation[k - 1], SIX.evaluate((third - MS - MS / 2) * 1e-9)[0], atol=1e-15)
+    np.testing.assert_allclose(batch.excitation[k], TWO.evaluate(MS / 2 * 1e-9)[0], atol=1e-15)
+    # TWO (2 Hz) plays from 501 ms; its boundaries are 501 + 500 k ms. The one at 1001 ms: its sample goes at once
+    late = third + NS // 2
+    player.due(late)  # published: the sample at 1001 ms is out
+    assert not player.play(SIX, boundary_ns=late)
+    assert not player.play(SIX, boundary_ns=late + NS // 4)  # between two of TWO's boundaries
+    assert player.dropped == {"late": 1, "off_boundary": 1} and player.pending is None
+    assert "went out already" in player.events[0] and "not a period boundary" in player.events[1]
+    batch = player.due(late + 900 * MS)
+    assert batch.announcements == () and np.allclose(batch.excitation, TWO.evaluate(
+        (batch.stamps - third + MS / 2) * 1e-9))  # the running set plays on
+    # just in time: the boundary's first sample not yet out
+    assert player.play(SIX, boundary_ns=third + 2 * NS)  # 2.501 s
+    (switch,) = player.due(2600 * MS).announcements
+    assert switch.set_origin_ns == third + 2 * NS and switch.excitation is SIX
+
+
+def test_a_set_made_for_a_boundary_is_dropped_when_the_grid_restarts_before_it():
+    player = Player(TASK, MS)
+    assert not player.play(TWO, boundary_ns=MS)  # nothing playing: no boundary to make a set for
+    player.play(SIX)
+    player.due(MS)
+    assert player.play(TWO, boundary_ns=MS + round(2 * NS / 6))
+    (restart,) = player.due(3 * NS).announcements  # a stall: a new grid, the running set from phase 0
+    assert restart.excitation is SIX and restart.grid_origin_ns == 3 * NS
+    assert player.dropped == {"off_boundary": 1, "late": 1} and "grid restarted" in player.events[-1]
+
+
 def test_live_hold_follows_the_offline_simulation_from_the_start():
     """Simulator first: the motion starts with the grid's first sample from the task's start and stays within
     0.02 deg of the offline run (the hold of mid-interval samples is second order)."""

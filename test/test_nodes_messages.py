@@ -75,13 +75,13 @@ def test_coefficients_round_trip_carries_frequency_amplitude_and_the_start_state
     exc = load_coefficients(COEFFICIENTS)
     msg = coefficients_message(exc)
     assert msg.layout.data_offset == 2 and len(msg.data) == 32
-    back, start = decode_coefficients(msg, 7)
-    assert back.frequency == exc.frequency and back.amplitude == 0.31 and start is None
+    back, start, boundary = decode_coefficients(msg, 7)
+    assert back.frequency == exc.frequency and back.amplitude == 0.31 and start is None and boundary is None
     np.testing.assert_array_equal(back.extensor, exc.extensor)
     state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
     with_start = coefficients_message(exc, state)
     assert with_start.layout.data_offset == 8
-    back, start = decode_coefficients(with_start, 7)
+    back, start, _ = decode_coefficients(with_start, 7)
     np.testing.assert_array_equal(start.array, state.array)
     msg.data[2] = 5.0  # A0 = 5: u far above 1
     with pytest.raises(MessageError, match=r"\[0, 1\]"):
@@ -94,7 +94,7 @@ def test_coefficients_typed_without_a_layout_are_told_apart_by_their_length():
     state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
     for start in (None, state):
         typed = Float64MultiArray(data=list(coefficients_message(exc, start).data))
-        back, back_start = decode_coefficients(typed, 7)
+        back, back_start, _ = decode_coefficients(typed, 7)
         np.testing.assert_array_equal(back.flexor, exc.flexor)
         assert (back_start is None) == (start is None)
         if start is not None:
@@ -102,6 +102,35 @@ def test_coefficients_typed_without_a_layout_are_told_apart_by_their_length():
     for size in (33, 31, 10, 6):  # odd, or too short for any order
         with pytest.raises(MessageError, match=f"{size} values: not a coefficient set"):
             decode_coefficients(Float64MultiArray(data=[6.0, 0.31] + [0.1] * (size - 2)))
+
+
+def test_a_set_made_for_a_boundary_carries_it_to_the_ns_and_a_bad_boundary_is_rejected():
+    exc = load_coefficients(COEFFICIENTS)
+    state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
+    boundary = 1_700_000_008_001_666_667  # 1.7e9 s: whole seconds and nanoseconds beyond float64's ns precision
+    for start, offset in ((None, 4), (state, 10)):
+        msg = coefficients_message(exc, start, boundary)
+        assert msg.layout.data_offset == offset
+        back, back_start, back_boundary = decode_coefficients(msg, 7)
+        assert back_boundary == boundary and (back_start is None) == (start is None)
+        np.testing.assert_array_equal(back.flexor, exc.flexor)
+    msg = coefficients_message(exc, None, boundary)
+    for sec, nanosec in ((-1.0, 0.0), (3.5, 0.0), (3.0, 1e9), (3.0, -1.0), (2.0 ** 31, 0.0)):
+        msg.data[2], msg.data[3] = sec, nanosec
+        with pytest.raises(MessageError, match="boundary"):
+            decode_coefficients(msg, 7)
+    with pytest.raises(ValueError, match="before the clock"):
+        coefficients_message(exc, None, -1)
+
+
+def test_a_schedule_entry_cannot_carry_a_boundary():
+    """The schedule says where its set's phase 0 is; a boundary header inside it is not a schedule."""
+    exc = load_coefficients(COEFFICIENTS)
+    msg = schedule_message(Playback(exc, 5 * 10 ** 9, 10 ** 9, 1_000_000, 1))
+    msg.data = [*msg.data[:8], 5.0, 0.0, *msg.data[8:]]
+    msg.layout.data_offset += 2
+    with pytest.raises(MessageError, match="header of 4 values"):
+        decode_schedule(msg)
 
 
 def test_schedule_round_trip():

@@ -134,14 +134,14 @@ def test_cost_round_trip(j1, j2, j):
 @settings(SETTINGS, max_examples=40)  # each decode checks 0 <= u <= 1 on 4096 samples
 @given(st.floats(0.2, 0.45), st.lists(st.floats(0, 0.05), min_size=7, max_size=7),
        st.lists(st.floats(-math.pi, math.pi), min_size=14, max_size=14), st.floats(0.5, 12.0),
-       st.booleans(), st.floats(-0.3, 0.3), st.floats(-10, 10))
-def test_coefficients_round_trip(a0, amps, phases, f, with_start, theta, omega):
+       st.booleans(), st.floats(-0.3, 0.3), st.floats(-10, 10), st.none() | st.integers(0, 2 ** 31 * 10 ** 9 - 1))
+def test_coefficients_round_trip(a0, amps, phases, f, with_start, theta, omega, boundary_ns):
     flexor = np.array([2 * a0, *amps, *phases[:7]])
     extensor = np.array([2 * (1 - a0 - 0.2), *amps[::-1], *phases[7:]])
     exc = Excitation(f, flexor, extensor, 0.31)
     start = State.of(theta, omega, (0.02, 0.3), (0.17, 0.18)) if with_start else None
-    back, back_start = decode_coefficients(coefficients_message(exc, start), 7)
-    assert back.frequency == f and back.amplitude == 0.31
+    back, back_start, back_boundary = decode_coefficients(coefficients_message(exc, start, boundary_ns), 7)
+    assert back.frequency == f and back.amplitude == 0.31 and back_boundary == boundary_ns
     np.testing.assert_array_equal(back.flexor, flexor)
     np.testing.assert_array_equal(back.extensor, extensor)
     assert (back_start is None) == (start is None)

@@ -10,7 +10,11 @@ was reset; a clock that goes backwards only for a while is waited out (stamps ne
 
 A new coefficient set takes effect at the next period boundary of the running one (a
 sample belongs to the new set when the middle of its hold interval is past the boundary);
-its phase 0 is that boundary. Every start of a grid or of a set is announced as a
+its phase 0 is that boundary. A set made for one boundary (a closed-loop re-plan, from the
+state predicted there) takes effect at that boundary or not at all: if the boundary's first
+sample went out already, or the boundary is not one of the running set's, it is dropped and
+counted (:attr:`Player.dropped`), never played a period late from a state it was not made for.
+Every start of a grid or of a set is announced as a
 :class:`Playback` (the ``excitation_schedule`` topic): which publication sequence number
 holds from which stamp, and where the set's phase 0 is. That is what lets the simulator
 stamp its states on the generator's clock and start the motion at a defined phase.
@@ -19,6 +23,7 @@ stamp its states on the generator's clock and start the motion at a defined phas
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -110,17 +115,45 @@ class Player:
         self.period = int(sample_period_ns)
         self.desired_every = int(desired_every)
         self.active: Playback | None = None
-        self.pending: tuple[Excitation, State | None] | None = None
+        self.pending: tuple[Excitation, State | None, int | None] | None = None  #: set, start, boundary (ns)
         self.next_index: int | None = None  #: next sample k (at k T) to publish
         self.published = 0  #: muscle_excitation messages published so far (the next one is number published + 1)
         self.events: list[str] = []  #: log lines for the node (it drains them)
+        self.dropped: Counter[str] = Counter()  #: sets made for a boundary, not played: "late", "off_boundary"
         self._behind_since: int | None = None
 
-    def play(self, excitation: Excitation, start: State | None = None) -> None:
-        """Queue a set: it starts at the next period boundary of the running one, or with the first sample."""
+    def play(self, excitation: Excitation, start: State | None = None, boundary_ns: int | None = None) -> bool:
+        """Queue a set: it starts at the next period boundary of the running one, or with the first sample.
+
+        With ``boundary_ns`` (ns on this clock) it starts at that period boundary of the running
+        set, or is dropped (False; counted in :attr:`dropped`, a line in :attr:`events`): "late"
+        when the boundary's first sample was published already, "off_boundary" when no set is
+        running or the boundary is not one of its. A newer set replaces one still pending.
+        """
         if excitation.amplitude is None:
             excitation = replace(excitation, amplitude=self.task.amplitude)
-        self.pending = (excitation, start)
+        if boundary_ns is not None:
+            reason = self._unplayable(int(boundary_ns))
+            if reason is not None:
+                self.dropped[reason] += 1
+                self.events.append(f"set made for the boundary at {boundary_ns * 1e-9:.6f} s dropped: "
+                                   + ("its first sample went out already" if reason == "late" else
+                                      "not a period boundary of the set playing"))
+                return False
+        self.pending = (excitation, start, None if boundary_ns is None else int(boundary_ns))
+        return True
+
+    def _unplayable(self, boundary_ns: int) -> str | None:
+        """Why a set made for ``boundary_ns`` cannot start there ("late", "off_boundary"), or None."""
+        if self.active is None or self.next_index is None or not self.active.on_boundary(boundary_ns):
+            return "off_boundary"
+        if self._first_index(boundary_ns) < self.next_index:
+            return "late"
+        return None
+
+    def _first_index(self, boundary_ns: int) -> int:
+        """The grid index of the first sample whose hold interval's middle is at or past ``boundary_ns``."""
+        return -((self.period // 2 - boundary_ns) // self.period)  # ceil((boundary - T/2) / T)
 
     def due(self, now_ns: int, wall_ns: int = 0) -> Batch | None:
         """Every sample with t_k <= ``now_ns`` not yet published (None: nothing to publish).
@@ -162,7 +195,13 @@ class Player:
 
     def _new_grid(self, index: int) -> Playback:
         """Restart the grid at sample ``index``: the pending set (else the active one) starts there at phase 0."""
-        excitation, start = self.pending if self.pending is not None else (self.active.excitation, self.active.start)
+        if self.pending is not None and self.pending[2] is not None:  # made for a boundary of the grid left behind
+            self.dropped["late"] += 1
+            self.events.append(f"set made for the boundary at {self.pending[2] * 1e-9:.6f} s dropped: the grid "
+                               "restarted before it")
+            self.pending = None
+        excitation, start, _ = self.pending if self.pending is not None else (
+            self.active.excitation, self.active.start, None)
         self.pending = None
         origin = index * self.period
         self.next_index = index
@@ -174,12 +213,13 @@ class Player:
         if self.pending is None:
             return [(self.active, stamps)]
         active = self.active
-        cycles = math.ceil((stamps[0] - active.set_origin_ns) / active.period_ns - 1e-9)
-        boundary = active.set_origin_ns + round(cycles * active.period_ns)
-        split = int(np.searchsorted(stamps, boundary - self.period // 2))
+        excitation, start, boundary = self.pending
+        if boundary is None:  # the next boundary
+            cycles = math.ceil((stamps[0] - active.set_origin_ns) / active.period_ns - 1e-9)
+            boundary = active.set_origin_ns + round(cycles * active.period_ns)
+        split = int(np.searchsorted(stamps, self._first_index(boundary) * self.period))
         if split == stamps.size:
             return [(active, stamps)]
-        excitation, start = self.pending
         self.pending = None
         self.active = replace(active, excitation=excitation, start=start, set_origin_ns=boundary)
         announcements.append(self.active)

@@ -6,7 +6,9 @@ Publishes ``muscle_excitation`` on the sample grid t_k = k / ``rate``, ``desired
 order stamps its states on this node's clock and starts the motion at a period boundary.
 Each wake-up (a timer at ``rate`` on wall time; every ``/clock`` step on sim time) publishes
 every sample due since the last one. Coefficients come from ``coefficients_file`` or the
-latched ``excitation_coefficients``; a new set starts at the next period boundary.
+latched ``excitation_coefficients``; a new set starts at the next period boundary, or, if it
+names the boundary it was made for (a closed-loop re-plan), there or not at all: one whose
+boundary's first sample went out already is dropped, logged and counted.
 """
 
 from __future__ import annotations
@@ -83,14 +85,14 @@ class ExcitationGenerator(FingerTapNode):
             self.create_timer(1.0 / rate, self.publish_due)
 
     def on_coefficients(self, msg: Float64MultiArray) -> None:
-        """A new set: it starts at the next period boundary (at once if none is playing)."""
+        """A new set: it starts at the next period boundary (at once if none is playing), or at the one it names."""
         try:
-            excitation, start = decode_coefficients(msg, self.order)
+            excitation, start, boundary_ns = decode_coefficients(msg, self.order)
         except MessageError as exc:
             self.rejections.reject(contract.EXCITATION_COEFFICIENTS.name, exc)
             return
-        self.get_logger().info(f"new coefficients: {excitation.frequency:g} Hz, A = {excitation.amplitude:g} rad")
-        self.player.play(excitation, start)
+        if self.player.play(excitation, start, boundary_ns) and boundary_ns is None:
+            self.get_logger().info(f"new coefficients: {excitation.frequency:g} Hz, A = {excitation.amplitude:g} rad")
         self.publish_due()
 
     def publish_due(self) -> None:
@@ -116,6 +118,13 @@ class ExcitationGenerator(FingerTapNode):
         for data in self._desired.encode(batch.stamps[batch.desired], batch.theta_d, batch.omega_d,
                                          np.zeros(batch.desired.size)):
             self.desired_pub.publish(data)
+
+    def close(self) -> None:
+        """Log the sets dropped for arriving after their boundary, then the rejected-message count."""
+        if self.player.dropped:
+            self.get_logger().info(f"sets made for a boundary and dropped: {self.player.dropped['late']} late, "
+                                   f"{self.player.dropped['off_boundary']} off the playing set's boundaries")
+        super().close()
 
     def _clock_source_listens(self) -> bool:
         """On sim time, whether a node publishing /clock (the simulator) subscribes to muscle_excitation.

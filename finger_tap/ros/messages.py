@@ -15,7 +15,7 @@ import math
 import struct
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from finger_tap.contract import (
+    BOUNDARY_HEADER,
     COEFFICIENT_HEADER,
     COST_FIELDS,
     JOINT,
@@ -41,7 +42,7 @@ from finger_tap.ros.fixed_layout import FixedLayout
 from finger_tap.ros.graph import publisher_gid
 
 #: Largest array this package decodes (a coefficient set of order 50 with every header); longer is rejected.
-MAX_VALUES = 2 + len(START_HEADER) + len(SCHEDULE_HEADER) + 2 * 101
+MAX_VALUES = 2 + len(START_HEADER) + len(BOUNDARY_HEADER) + len(SCHEDULE_HEADER) + 2 * 101
 NS = 1_000_000_000
 
 
@@ -262,49 +263,79 @@ def decode_replan(msg: Float64MultiArray) -> dict[str, float]:
     return dict(zip(REPLAN_FIELDS, (float(v) for v in _check_array(msg, REPLAN_LAYOUT)), strict=True))
 
 
-def _coefficient_payload(excitation: Excitation, start: State | None) -> tuple[list[float], int]:
-    """(header + coefficients, header length) of a set (amplitude set) and its optional start state."""
+class CoefficientSet(NamedTuple):
+    """A decoded ``excitation_coefficients`` message."""
+
+    excitation: Excitation  #: the set, frequency and amplitude set
+    start: State | None  #: the state at its phase 0 (a periodic optimum), or None: the task's start
+    boundary_ns: int | None  #: the boundary it was made for (ns, the generator's clock), or None: the next one
+
+
+def _coefficient_payload(excitation: Excitation, start: State | None,
+                         boundary_ns: int | None = None) -> tuple[list[float], int]:
+    """(header + coefficients, header length) of a set (amplitude set), its optional start state and boundary."""
     header = [float(excitation.frequency), float(excitation.amplitude)]
     if start is not None:
         header += [float(v) for v in start.array]
+    if boundary_ns is not None:
+        if boundary_ns < 0:
+            raise ValueError(f"boundary {boundary_ns} ns before the clock's origin")
+        header += [float(v) for v in divmod(int(boundary_ns), NS)]
     return header + [float(v) for v in np.concatenate([excitation.flexor, excitation.extensor])], len(header)
 
 
-def coefficients_message(excitation: Excitation, start: State | None = None) -> Float64MultiArray:
-    """An ``excitation_coefficients`` message: a set (paper form, amplitude set) and, optionally, its start state."""
+def coefficients_message(excitation: Excitation, start: State | None = None,
+                         boundary_ns: int | None = None) -> Float64MultiArray:
+    """An ``excitation_coefficients`` message: a set (paper form, amplitude set), optionally its start state and
+    the period boundary (ns, the generator's clock) it was made for."""
     if excitation.amplitude is None:
         raise ValueError("a coefficient set on the wire names its amplitude")
-    data, offset = _coefficient_payload(excitation, start)
+    data, offset = _coefficient_payload(excitation, start, boundary_ns)
     msg = _array_message((("muscle", len(MUSCLES)), ("paper_coefficient", excitation.flexor.size)), offset)
     msg.data = data
     return msg
 
 
-def _decode_payload(data: np.ndarray, dims: Sequence, order: int | None) -> tuple[Excitation, State | None]:
-    """The set (and start state) of a coefficient payload: header values then muscle x paper_coefficient."""
+def _decode_payload(data: np.ndarray, dims: Sequence, order: int | None, *,
+                    boundary: bool = True) -> CoefficientSet:
+    """The set (start state, boundary) of a coefficient payload: header values then muscle x paper_coefficient.
+
+    ``boundary`` False: a payload that cannot carry one (the schedule's)."""
     n = int(dims[-1].size) if dims else None
-    header = len(COEFFICIENT_HEADER)
+    header, start_size, boundary_size = len(COEFFICIENT_HEADER), len(START_HEADER), len(BOUNDARY_HEADER)
     if n is None:  # no layout: the length must say which header it has
-        options = [h for h in (header, header + len(START_HEADER)) if (data.size - h) % 2 == 0
+        options = [h for h in (header, header + start_size) if (data.size - h) % 2 == 0
                    and (data.size - h) // 2 % 2 == 1 and (data.size - h) >= 6]
         if len(options) != 1:
             raise MessageError(f"{data.size} values: not a coefficient set (give the layout)")
         offset = options[0]
     else:
         offset = data.size - 2 * n
-    if offset not in (header, header + len(START_HEADER)):
-        raise MessageError(f"header of {offset} values, expected {header} (frequency, amplitude) or "
-                           f"{header + len(START_HEADER)} (with the start state)")
+    forms = {header: "(frequency, amplitude)", header + start_size: "(with the start state)"}
+    if boundary:
+        forms |= {header + boundary_size: "(with the boundary)",
+                  header + start_size + boundary_size: "(with the start state and the boundary)"}
+    if offset not in forms:
+        raise MessageError(f"header of {offset} values, expected " + ", ".join(f"{k} {v}" for k, v in forms.items()))
     frequency, amplitude = float(data[0]), float(data[1])
     if not 0.0 < amplitude <= math.pi / 2:
         raise MessageError(f"amplitude {amplitude!r} rad outside (0, pi/2]")
-    start = State(data[header:offset]) if offset > header else None
+    has_boundary = offset - header in (boundary_size, start_size + boundary_size)
+    start_end = offset - boundary_size if has_boundary else offset
+    start = State(data[header:start_end]) if start_end > header else None
+    boundary_ns = None
+    if has_boundary:
+        sec, nanosec = data[start_end:offset]
+        if sec != round(sec) or nanosec != round(nanosec) or sec < 0 or not 0 <= nanosec < NS or sec >= 2 ** 31:
+            raise MessageError(f"boundary ({float(sec)!r} s, {float(nanosec)!r} ns) must be whole s in [0, 2^31) "
+                               "and whole ns in [0, 1e9)")
+        boundary_ns = int(sec) * NS + int(nanosec)
     coefficients = data[offset:].reshape(len(MUSCLES), -1)
     try:
         excitation = Excitation(frequency, coefficients[0], coefficients[1], amplitude).validated(order, "message")
     except CoefficientError as exc:
         raise MessageError(str(exc)) from None
-    return excitation, start
+    return CoefficientSet(excitation, start, boundary_ns)
 
 
 def _array_data(msg: Float64MultiArray) -> np.ndarray:
@@ -317,8 +348,9 @@ def _array_data(msg: Float64MultiArray) -> np.ndarray:
     return data
 
 
-def decode_coefficients(msg: Float64MultiArray, order: int | None = None) -> tuple[Excitation, State | None]:
-    """The validated set (frequency and amplitude set) and optional start state of ``excitation_coefficients``.
+def decode_coefficients(msg: Float64MultiArray, order: int | None = None) -> CoefficientSet:
+    """The validated set (frequency and amplitude set), optional start state and boundary of
+    ``excitation_coefficients``.
 
     ``order`` (the task's Fourier order) is required of the set when given.
     """
@@ -358,7 +390,7 @@ def decode_schedule(msg: Float64MultiArray, source: str = "") -> Playback:
             or head[1] >= NS or head[5] >= NS:
         raise MessageError(f"schedule header {head.tolist()} is not whole non-negative times and counts")
     sec, ns, period, first, set_sec, set_ns = (int(v) for v in head)
-    excitation, start = _decode_payload(data[h:], dims, None)
+    excitation, start, _ = _decode_payload(data[h:], dims, None, boundary=False)
     return Playback(excitation, set_sec * NS + set_ns, sec * NS + ns, period, first, start, source)
 def joint_state_message() -> JointState:
     """A one-joint (``mcp``) JointState to fill in place: position, velocity and effort have one entry each."""
