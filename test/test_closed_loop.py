@@ -6,6 +6,8 @@ state the prediction gives at the new set's first sample, bit for bit.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -82,3 +84,32 @@ def test_a_late_plan_is_dropped_and_counted():
     assert scheduler.counts == {"started": 1, "published": 1, "dropped_late": 1}
     # too close to start at all: the boundary is skipped, the next one is taken later
     assert scheduler.target(entry, entry.set_origin_ns + 2 * round(NS / 6) - 4 * MS) is None
+
+
+def test_the_warm_up_loads_every_kernel_a_closed_loop_re_plan_runs():
+    """Compiled inside the first re-plans on a cold cache, the kernels took 26 s of a 0.45 s budget (no plan
+    switched in for 28 s): after :func:`load_kernels` a prediction and a judged re-plan load nothing more."""
+    code = """
+from finger_tap.loop.closed_loop import Observation, Scheduler, load_kernels
+from finger_tap.loop.playback import Playback
+from finger_tap.model import default_plant
+from finger_tap.model.excitation import read_coefficient_file
+from finger_tap.optim import default_task
+from finger_tap.optim.replan import ReplanSettings, replan
+from finger_tap.population.worker import loaded_kernels
+plant, task = default_plant(), default_task().replace(frequency=6.0)
+load_kernels(plant, task)
+before = loaded_kernels()
+excitation, start = read_coefficient_file("config/coefficients_6hz_periodic.yaml", 7)
+playback = Playback(excitation, 10**6, 10**6, 10**6, 1, start)
+scheduler = Scheduler(plant, every=3, lead_ns=450 * 10**6, margin_ns=10**7)
+target = scheduler.target(playback, 100 * 10**6)
+state = scheduler.predict(playback, Observation(10**6, start.array), target)
+replan(plant, task, excitation, state, 0.5, start_time=target.phase, horizon=3 * task.period,
+       settings=ReplanSettings(iterations=8, rounds=2), judge_horizon=5 * task.period)
+print(before, loaded_kernels())
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    before, after = (int(v) for v in out.stdout.split())
+    assert before > 0 and after == before, (before, after)

@@ -233,6 +233,10 @@ def run(args: argparse.Namespace) -> int:
     rclpy.try_shutdown()
     if recorder is not None:
         print("\n".join(line for line in group.log("recorder").splitlines() if line.startswith("recorder: ")))
+    if args.closed_loop:  # plans that reached the generator after their boundary's first sample: dropped there
+        dropped = [line.split("]: ", 1)[-1] for line in group.log("excitation_generator").splitlines()
+                   if "sets made for a boundary and dropped" in line]
+        print("re-plans at generator  " + (dropped[-1] if dropped else "none arrived late (none dropped)"))
     failed = [n for n, s in statuses.items() if s != 0]
     for name in failed:
         print(f"--- {name} log (last lines) ---\n" + "\n".join(group.log(name).splitlines()[-15:]))

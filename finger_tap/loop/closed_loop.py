@@ -26,7 +26,9 @@ import numpy as np
 from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import hold_steps
 from finger_tap.model import Plant, State
-from finger_tap.model.simulation import integrate_held
+from finger_tap.model.simulation import integrate_held, load_stream_kernels
+from finger_tap.optim.replan import load_replan_kernels
+from finger_tap.optim.task import Task
 
 NS = 1_000_000_000
 
@@ -50,6 +52,14 @@ class Target:
     def phase(self) -> float:
         """Offset of the plan's start from the boundary, s (theta_d's phase there; within half a sample)."""
         return (self.first_sample_ns - self.boundary_ns) * 1e-9
+
+
+def load_kernels(plant: Plant, task: Task) -> float:
+    """Load (or compile) every kernel the closed loop runs, the prediction's and the re-plan's, before its first
+    deadline; the wall time, s."""
+    substeps, h = hold_steps(plant, NS // 1000)  # the kernels' types, whatever the sample period
+    load_stream_kernels(plant, substeps, h)
+    return load_replan_kernels(plant, task)
 
 
 class Scheduler:

@@ -46,7 +46,7 @@ from std_msgs.msg import Float64MultiArray
 
 from finger_tap import contract
 from finger_tap.errors import InputError
-from finger_tap.loop.closed_loop import NS, Observation, Scheduler, Target
+from finger_tap.loop.closed_loop import NS, Observation, Scheduler, Target, load_kernels
 from finger_tap.loop.live_cost import LiveCost
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, save_coefficients
@@ -160,6 +160,8 @@ class Optimizer(FingerTapNode):
         if solve_on_start and not self.closed_loop:
             self.request_solve()
         if self.closed_loop:
+            seconds = load_kernels(self.plant_, self.task_)  # before the first deadline, not inside it
+            self.get_logger().info(f"closed loop: re-plan kernels loaded in {seconds:.1f} s")
             self.create_timer(0.005, self.closed_loop_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- solving ---------------------------------------------------------------------------------

@@ -130,3 +130,17 @@ def _replan(plant: Plant, task: Task, previous: Excitation, start: State, deadli
         constraint_violation=bound_violation(x, period_grid(order, FINE_FACTOR)), converged=search.done,
         seconds=time.perf_counter() - clock,
     )
+
+
+def load_replan_kernels(plant: Plant, task: Task) -> float:
+    """Load (or, on a cold numba cache, compile) every kernel a re-plan runs, by one small re-plan with time to
+    spare, before a closed loop's first deadline (compiled inside a re-plan, they took 26 s of a 0.45 s budget);
+    its wall time, s."""
+    clock = time.perf_counter()
+    series = np.zeros(2 * task.fourier_order + 1)
+    series[0] = 0.4  # u = 0.2 for both muscles: a plan in the bounds
+    excitation = Excitation(task.frequency, series, series.copy(), task.amplitude)
+    start = task.start_state(plant, excitation)
+    replan(plant, task, excitation, start, 600.0, settings=ReplanSettings(iterations=2, rounds=1),
+           horizon=task.period, judge_horizon=2 * task.period)
+    return time.perf_counter() - clock
