@@ -40,3 +40,19 @@ def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path
     late, off = (int(v) for v in dropped.groups()) if dropped else (0, 0)
     assert len(switches) + late + off <= last["published"]
     assert "re-plans started" in group.log("optimizer")
+
+
+def test_the_observer_keeps_the_motions_first_set_and_its_end_over_any_number_of_switches(loop):
+    """A 60 s closed loop switches about 120 times: keeping only the last 100 entries lost the set that started the
+    motion, and the bring-up skipped its live-versus-offline comparison."""
+    from finger_tap.loop.playback import Playback
+    from finger_tap.model import load_coefficients
+    from finger_tap.ros.messages import schedule_message
+
+    _, observer = loop
+    six = load_coefficients(PERIODIC)
+    origins = [10 ** 6 + k * 500 * 10 ** 6 for k in range(150)]
+    for origin in origins:
+        observer._on_schedule(schedule_message(Playback(six, origin, 10 ** 6, 10 ** 6, 1)))
+    kept = [p.set_origin_ns for _, p in observer.schedule]
+    assert kept[:2] == origins[:2] and kept[2:] == origins[-98:]

@@ -290,12 +290,9 @@ def _run_nodes(group: ProcessGroup, observer: Observer, stop: _Stop, nodes: list
 def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespace) -> bool:
     """Print the tracking by stamp (overall, per window) and the live-versus-offline comparison for the set that
     started the motion; whether the tracking missed ``--require-rms``."""
-    from finger_tap.ros.observer import compare_offline
-
     if observer.rejections.total:
         print(f"observer {observer.rejections.summary()}")
-    stamps, theta = observer.stamps, observer.theta
-    if stamps.size < 2 or not observer.schedule:
+    if observer.stamps.size < 2 or not observer.schedule:
         print("no motion to compare (no schedule or no joint_states received)")
         return args.require_rms is not None
     tracking = observer.tracking()
@@ -312,11 +309,24 @@ def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespa
             print(f"--require-rms {args.require_rms:g} deg from {SETTLE:g} s on: "
                   + ("MISSED" if missed else "met") + (f" (worst {judged.max():.3f} deg over {judged.size} windows)"
                                                          if judged.size else " (no window that late)"))
+    _offline_lines(observer, plant, task, args)
+    if observer.cost is not None:
+        j1, j2, j = observer.cost
+        print(f"tracking_cost (last)   J1 {j1:.4g}  J2 {j2:.4g}  J {j:.4g}")
+    _replan_lines(observer)
+    return missed
+
+
+def _offline_lines(observer: Observer, plant: Plant, task: Task, args: argparse.Namespace) -> None:
+    """The live motion against the offline simulation of the set that started it, over that set's stretch."""
+    from finger_tap.ros.observer import compare_offline
+
+    stamps, theta = observer.stamps, observer.theta
     playing = [p for _, p in observer.schedule if p.set_origin_ns <= stamps[0]]
     if not playing or not playing[-1].on_boundary(int(stamps[0])):
         print(f"the first joint_states received (t = {stamps[0] * 1e-9:.6f} s) is not a start of the set "
               "(the observer matched after the motion started): comparison skipped")
-        return missed
+        return
     first = playing[-1]
     later = [p.set_origin_ns for _, p in observer.schedule if p.set_origin_ns > stamps[0]]
     end = int(stamps.searchsorted(min(later), "right")) if later else stamps.size
@@ -329,11 +339,6 @@ def summary(observer: Observer, plant: Plant, task: Task, args: argparse.Namespa
         print(line)
     if args.perturb:
         print("(the offline simulation has no perturbation: live and offline part at the first pulse)")
-    if observer.cost is not None:
-        j1, j2, j = observer.cost
-        print(f"tracking_cost (last)   J1 {j1:.4g}  J2 {j2:.4g}  J {j:.4g}")
-    _replan_lines(observer)
-    return missed
 
 
 def _replan_lines(observer: Observer) -> None:

@@ -54,7 +54,8 @@ class Observer(Node):
         self._joint = StreamHistory(capacity, 4)
         self._desired_stamps = StreamHistory(capacity, 1, np.int64)
         self._desired = StreamHistory(capacity, 1)  #: theta_d rad
-        self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry), the last 100
+        self.schedule: list[tuple[int, Playback]] = []  #: (joint samples received before, entry): the first two
+        #: (the motion's first set and where it ended) and the last 98
         self.cost: tuple[float, float, float] | None = None
         self._joints = JointStream()
         self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES.name, self._on_joint,
@@ -105,7 +106,8 @@ class Observer(Node):
 
     def _on_schedule(self, msg: Float64MultiArray) -> None:
         try:
-            self.schedule = [*self.schedule[-99:], (len(self._joint_stamps), decode_schedule(msg))]
+            entry = (len(self._joint_stamps), decode_schedule(msg))
+            self.schedule = [*self.schedule[:2], *self.schedule[2:][-97:], entry]
         except MessageError as exc:
             self.rejections.reject(contract.EXCITATION_SCHEDULE.name, exc)
 
