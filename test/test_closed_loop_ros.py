@@ -27,8 +27,12 @@ def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path
     # one message per finished re-plan (one dropped before it could start sends none)
     assert last["published"] + last["dropped"] + last["kept"] >= len(stats)
     assert all(r["wall_time"] > 0 and math.isfinite(r["J"]) for r in stats)
-    # the motion starts from the file's periodic start state, announced with the set
-    assert observer.schedule[0][1].start is not None
+    # the motion starts from the file's periodic start state, announced with the set; every re-plan carries it on,
+    # for a motion restarted with the plan (~/reset, a simulator joining late): the task's theta_d(0) with rested
+    # muscles is 40 deg RMS off the 6 Hz cycle
+    cycle = observer.schedule[0][1].start
+    assert cycle is not None
+    assert all(p.start is not None and (p.start.array == cycle.array).all() for _, p in observer.schedule[1:])
     # every later set starts at a boundary a re-plan was made for and published: never a period late
     counts = [0.0] + [r["published"] for r in stats]
     steps = zip(stats, counts[:-1], counts[1:], strict=True)

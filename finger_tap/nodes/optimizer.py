@@ -22,7 +22,10 @@ With ``closed_loop`` the node also re-plans on the live finger (:mod:`finger_tap
 the state at that boundary from the latest ``joint_states`` and ``muscle_states``, re-plans the
 coefficients from it (:func:`~finger_tap.optim.replan.replan`, warm from the playing set, over
 the ``replan_every`` periods it will play, by a deadline that leaves ``replan_margin`` s before the boundary)
-and publishes them, naming that boundary, for the generator to switch there; a plan that would
+and publishes them, naming that boundary, for the generator to switch there (with the playing set's
+start state, the cycle's: where a motion restarted with the plan, after ``~/reset`` or by a
+simulator that joins late, starts from; theta_d(0) with rested muscles, 40 deg RMS off the
+6 Hz cycle, was no place to restart it); a plan that would
 arrive late is dropped and counted here, and one that does arrive late is dropped and counted by the
 generator. Each re-plan's wall time and predicted cost go out on ``replan_stats``. It is made for
 paced runs (simulation time about wall time): in lockstep the generator sends a whole window
@@ -331,7 +334,7 @@ class Optimizer(FingerTapNode):
             if plan.kept_previous:  # no better than the playing set over the periods after it: nothing to switch
                 self.scheduler.counts["kept"] += 1
             elif self.scheduler.in_time(target, self._sim_now()):
-                self.coefficients_pub.publish(coefficients_message(plan.excitation, boundary_ns=target.boundary_ns))
+                self.coefficients_pub.publish(coefficients_message(plan.excitation, playback.start, target.boundary_ns))
             counts = self.scheduler.counts
             self.replan_pub.publish(replan_message(plan.seconds, plan.J, plan.previous_cost,
                                                    target.boundary_ns * 1e-9, counts["published"],

@@ -168,12 +168,16 @@ class Observer(Node):
 
     def tracking_windows(self, window: float) -> tuple[np.ndarray, np.ndarray]:
         """(window starts s from the first joint_states kept (the motion's start), RMS deg of theta - theta_d matched
-        by stamp in each window)."""
+        by stamp in each window); a last window the run ended in (its samples covering less than the window: the
+        nodes stopping) is left out."""
         stamps, error = matched_by_stamp(self.stamps, self.theta, *self.desired)
-        if stamps.size == 0:
+        if stamps.size < 2:
             return np.empty(0), np.empty(0)
-        starts, rms = rms_per_window((stamps - self.stamps[0]) * 1e-9, error, window)
-        return starts, np.degrees(rms)
+        t = (stamps - self.stamps[0]) * 1e-9
+        starts, rms = rms_per_window(t, error, window)
+        spacing = float(np.median(np.diff(t)))
+        complete = starts + window <= t[-1] + spacing * 1.5
+        return starts[complete], np.degrees(rms[complete])
 
     def torque_listeners(self) -> int:
         """Subscribers matched to ``external_torque`` (the simulator); the publisher is made by the first call."""
