@@ -3,6 +3,7 @@ the live stream, replay servers on 127.0.0.1, and a headless screenshot showing 
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fixtures.rosbags_check import check_recording
-from fixtures.synthetic import Samples, trajectory, write_bag
+from fixtures.synthetic import ALL_TOPICS, REPLAN_EVERY, Samples, trajectory, write_bag
 from test_recorder import process, published, publisher, recorder, ros_environment, stop
 
 from finger_tap.io.mcap_bag import read_bag
@@ -42,7 +43,7 @@ def rerun_home(tmp_path, monkeypatch):
 def bag_path(tmp_path_factory) -> Path:
     traj, task = trajectory(rate=1000.0, duration=2.0)
     path = tmp_path_factory.mktemp("bag") / "run.mcap"
-    write_bag(path, Samples(traj, task), chunk_size=64 * 1024)
+    write_bag(path, Samples(traj, task, topics=ALL_TOPICS), chunk_size=64 * 1024)  # a closed loop's, re-plans too
     check_recording(path)
     return path
 
@@ -109,6 +110,19 @@ def test_replay_save_verifies_and_holds_every_sample(bag_path, tmp_path):
     np.testing.assert_allclose(scalars(rrd, "/plots/angle/theta"), traj.theta, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(scalars(rrd, "/plots/flexor/a"), traj.activation[:, 0], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(scalars(rrd, "/plots/cost/J")[-1], running_cost(traj, task)[-1][2], rtol=1e-6)
+
+
+def test_a_closed_loop_recording_shows_each_re_plans_wall_time_and_predicted_cost(bag_path, tmp_path):
+    samples = Samples(*trajectory(rate=1000.0, duration=2.0), topics=ALL_TOPICS)  # what bag_path holds
+    rrd = tmp_path / "closed_loop.rrd"
+    result = finger_tap("replay", str(bag_path), "--save", str(rrd))
+    assert result.returncode == 0, result.stderr
+    verify(rrd)
+    sent = np.array([samples.replan(i) for i in range(0, len(samples), REPLAN_EVERY)])
+    np.testing.assert_allclose(scalars(rrd, "/plots/replan/wall_time"), sent[:, 0] * 1e3, rtol=1e-12)
+    np.testing.assert_allclose(scalars(rrd, "/plots/replan_cost/J"), sent[:, 1], rtol=1e-12)
+    np.testing.assert_allclose(scalars(rrd, "/plots/replan_cost/previous_J"), sent[:, 2], rtol=1e-12)
+    assert {"/plots/replan", "/plots/replan_cost"} <= {origin for origin, _ in PLOTS}
 
 
 def test_simulate_rrd_verifies(tmp_path):
@@ -217,7 +231,7 @@ def test_serve_web_binds_localhost_and_stops_on_ctrl_c(bag_path):
 # --------------------------------------------------------------------------- screenshot
 
 #: Layout of blueprint() at any window size (fractions of the image): 3D view on the left third,
-#: the plot grid (2 columns x 3 rows) on the right two thirds, between the top bar and the time bar.
+#: the plot grid (2 columns, as many rows as PLOTS need) on the right two thirds, between the top bar and the time bar.
 TOP, BOTTOM, SPLIT = 0.036, 0.972, 1 / 3
 
 
@@ -225,7 +239,7 @@ def regions(width: int, height: int) -> dict[str, tuple[slice, slice]]:
     """(rows, cols) pixel slices of the inside of each view, margins (titles, axes) left out."""
     out = {"finger": (slice(int(height * (TOP + 0.05)), int(height * (BOTTOM - 0.05))),
                       slice(int(width * 0.02), int(width * (SPLIT - 0.02))))}
-    cell_w, cell_h = (1 - SPLIT) / 2, (BOTTOM - TOP) / 3
+    cell_w, cell_h = (1 - SPLIT) / 2, (BOTTOM - TOP) / math.ceil(len(PLOTS) / 2)
     for k, (origin, _) in enumerate(PLOTS):
         row, col = divmod(k, 2)
         x0, y0 = SPLIT + col * cell_w, TOP + row * cell_h
@@ -310,7 +324,7 @@ def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
     proxy = [RERUN, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
     mcap = tmp_path / "live.mcap"
     with process(proxy, env), process(recorder(mcap, "rerun:=true", f"rerun_url:={url}"), env) as rec, \
-            process(publisher(1.0), env) as pub:
+            process(publisher(1.0, "--topics", *ALL_TOPICS), env) as pub:
         counts = published(pub)
         stop(rec, signal.SIGINT)
         ARTIFACTS.mkdir(exist_ok=True)

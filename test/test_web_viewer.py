@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from fixtures.chromium import chromium
-from fixtures.synthetic import Samples, trajectory, write_bag
+from fixtures.synthetic import ALL_TOPICS, Samples, trajectory, write_bag
 from fixtures.web_viewer_check import MIN_SHARE
 
 pytestmark = pytest.mark.slow
@@ -40,7 +40,7 @@ def test_the_printed_address_shows_the_recording_in_headless_chromium(tmp_path):
     assert chromium() is not None, "chromium is not installed: make viewer-deps installs Debian's package"
     traj, task = trajectory(1000.0, 2.0)
     bag = tmp_path / "run_bag"
-    write_bag(bag, Samples(traj, task), chunk_size=64 * 1024)
+    write_bag(bag, Samples(traj, task, topics=ALL_TOPICS), chunk_size=64 * 1024)  # every view has lines
     ARTIFACTS.mkdir(exist_ok=True)
     png = ARTIFACTS / "web_viewer.png"
     env = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "xdg"), XDG_DATA_HOME=str(tmp_path / "xdg"),

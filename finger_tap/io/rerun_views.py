@@ -7,7 +7,9 @@
 of received messages as it comes.
 
 Views (:func:`blueprint`): theta_d vs theta; u and a of the flexor; of the extensor; tendon
-forces; fibre velocities; the cost J1, J2, J; and a 3D view of the finger: the URDF the nodes
+forces; fibre velocities; the cost J1, J2, J; the closed loop's re-plans (``replan_stats``: each
+re-plan's wall time, and its predicted J beside the playing set's from the same state); and a 3D
+view of the finger: the URDF the nodes
 publish on ``robot_description`` (``urdf/finger.urdf``, loaded with Rerun's URDF support), its
 joint ``mcp`` turned by the recorded angle (x forward, z up, flexion turns the tip down), the
 segment's axis, and the two muscle lines coloured by activation (blue at 0 to red at 1).
@@ -61,6 +63,9 @@ SERIES = {
     "plots/cost/J1": ("J1 effort", (80, 160, 255)),
     "plots/cost/J2": ("J2 tracking", (255, 200, 40)),
     "plots/cost/J": ("J", (255, 90, 90)),
+    "plots/replan/wall_time": ("wall time (ms)", (80, 220, 120)),
+    "plots/replan_cost/J": ("re-plan J", (255, 90, 90)),
+    "plots/replan_cost/previous_J": ("playing set's J", (160, 160, 160)),
 }
 
 #: (origin, title) of the plot views, in grid order (2 columns).
@@ -71,11 +76,13 @@ PLOTS = (
     ("/plots/force", "tendon force (N)"),
     ("/plots/fiber_velocity", "fibre velocity (m/s)"),
     ("/plots/cost", "cost J1, J2, J"),
+    ("/plots/replan", "re-plan wall time (ms)"),
+    ("/plots/replan_cost", "re-plan: predicted J vs the playing set's"),
 )
 
 
 def blueprint() -> rrb.Blueprint:
-    """The finger 3D view beside a 3 x 2 grid of plots; side panels collapsed."""
+    """The finger 3D view beside a 4 x 2 grid of plots; side panels collapsed."""
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(
@@ -158,6 +165,9 @@ def send_run(run: RunData, rec: rr.RecordingStream) -> None:
         _scalars(rec, f"plots/fiber_velocity/{muscle}", run.t_muscle, run.fiber_velocity[:, k])
     for k, name in enumerate(("J1", "J2", "J")):
         _scalars(rec, f"plots/cost/{name}", run.t_cost, run.cost[:, k])
+    _scalars(rec, "plots/replan/wall_time", run.t_replan, run.replan_wall_time * 1e3)
+    for k, name in enumerate(("J", "previous_J")):
+        _scalars(rec, f"plots/replan_cost/{name}", run.t_replan, run.replan_cost[:, k])
     if run.t.size:
         rec.send_columns(JOINT_ENTITY, indexes=_time(run.t), columns=joint_columns(run.theta))
         segment, flexor, extensor = finger_strips(run.theta)

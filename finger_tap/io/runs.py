@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from finger_tap.contract import MUSCLE_STATE_FIELDS
+from finger_tap.contract import MUSCLE_STATE_FIELDS, REPLAN_FIELDS
 from finger_tap.io.mcap_bag import TopicMessages
 
 if TYPE_CHECKING:  # the model (numba) is not needed to replay a recording
@@ -51,6 +51,9 @@ class RunData:
     tendon_force: np.ndarray = field(default_factory=_pairs)  #: N, (n, 2)
     t_cost: np.ndarray = field(default_factory=_samples)  #: s
     cost: np.ndarray = field(default_factory=_triples)  #: J1, J2, J, (n, 3)
+    t_replan: np.ndarray = field(default_factory=_samples)  #: s, closed-loop re-plans (replan_stats)
+    replan_wall_time: np.ndarray = field(default_factory=_samples)  #: s, each re-plan's
+    replan_cost: np.ndarray = field(default_factory=_pairs)  #: predicted J, the playing set's J, (n, 2)
     time_base: TimeBase | None = None  #: how recorded times were mapped (None: offline run)
 
     def activation_at(self, t: np.ndarray) -> np.ndarray:
@@ -160,4 +163,11 @@ def run_from_topics(topics: Mapping[str, TopicMessages], time_base: TimeBase | N
         c = cost.columns(["data[0]", "data[1]", "data[2]"])
         fields["t_cost"] = c.pop("log_time") * 1e-9 - time_base.log_origin
         fields["cost"] = np.column_stack(list(c.values()))
+    replans = _find(topics, "replan_stats")
+    if replans is not None:
+        index = {name: f"data[{k}]" for k, name in enumerate(REPLAN_FIELDS)}
+        c = replans.columns([index["wall_time"], index["J"], index["previous_J"]])
+        fields["t_replan"] = c.pop("log_time") * 1e-9 - time_base.log_origin
+        fields["replan_wall_time"] = c[index["wall_time"]]
+        fields["replan_cost"] = np.column_stack([c[index["J"]], c[index["previous_J"]]])
     return RunData(time_base=time_base, **fields)
