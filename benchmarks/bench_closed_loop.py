@@ -3,8 +3,9 @@
 Each scenario runs the bring-up's three nodes (paced, real time, the periodic 6 Hz optimum,
 the optimizer in closed loop re-planning every 3 periods) and prints the tracking per 1 s
 window of the motion (joint_states matched by stamp to desired_joint_states), the worst
-window from 2 s after the start (or the reset) on, against the issue's 1.0 deg, and the
-re-plan statistics. ``python -m benchmarks bench_closed_loop`` (or ``make bench``);
+window from 2 s after the start (or the reset) on, against the issue's 1.0 deg, the
+joint_states received per wall second (1000 at real time), and the re-plan statistics.
+``python -m benchmarks bench_closed_loop`` (or ``make bench``);
 ``FINGER_TAP_BENCH_MOTION`` sets the simulated seconds per scenario (default 20). Own
 ROS_DOMAIN_ID, localhost discovery.
 """
@@ -60,7 +61,10 @@ def scenario(name: str, first: str, gap: float, reset: bool, motion: float, run_
             observer.spin_until(future.done, 30)
             reset_ns = int(observer.stamps[-1])
             print(f"  {future.result().message}")
+        observer.spin_until(lambda: observer.simulated >= 1.0 or bool(group.exited()), 240)
+        counted = observer.received, time.monotonic()  # joint_states per wall s, from 1 s of motion on
         observer.spin_until(lambda: observer.simulated >= motion or bool(group.exited()), 240)
+        rate = (observer.received - counted[0]) / (time.monotonic() - counted[1])
         group.stop(signal.SIGINT)
     finally:
         group.stop(signal.SIGKILL, grace=1.0)
@@ -74,7 +78,8 @@ def scenario(name: str, first: str, gap: float, reset: bool, motion: float, run_
     print("  tracking per 1 s window, deg RMS: " + " ".join(f"{t:g}:{r:.2f}" for t, r in zip(starts, rms,
                                                                                           strict=True)))
     verdict = "met" if judged.size and judged.max() <= TARGET else "MISSED"
-    print(f"  worst window from {since + RECOVERY:g} s on: {judged.max():.3f} deg ({verdict}, target {TARGET:g})")
+    print(f"  worst window from {since + RECOVERY:g} s on: {judged.max():.3f} deg ({verdict}, target {TARGET:g}); "
+          f"joint_states {rate:.1f} per wall s")
     if stats:
         wall = np.array([r["wall_time"] for r in stats]) * 1e3
         last = stats[-1]
