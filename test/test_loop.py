@@ -378,6 +378,47 @@ def test_paced_physics_follows_the_commands_up_to_the_clock_and_holds_when_they_
     assert loop.stepper.t_ns + MS > loop.clock_ns
 
 
+def test_a_schedule_off_the_lockstep_clock_is_refused_with_its_commands_and_the_motion_goes_on():
+    """A generator that took another node's /clock (1000 s) for its own announced a grid there: the simulator used
+    to move the motion onto it and wait for commands 950 s ahead of its own /clock."""
+    player = Player(TASK, MS)
+    player.play(SIX)
+    loop = SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=0.0, publish_clock=True, window_ns=200 * MS)
+    loop.on_idle(1, ready=True)
+    clock, samples = MS, []
+
+    def exchange(now, wall=0, commands_first=False):
+        batch = player.due(now, wall)
+        first = player.published - batch.stamps.size + 1
+        commands = [Command(GENERATOR, first + k, tuple(u)) for k, u in enumerate(batch.excitation)]
+        outs = [loop.on_commands(commands, 0)] if commands_first else []
+        outs += [loop.on_schedule(_named(e)) for e in batch.announcements]
+        if not commands_first:
+            outs.append(loop.on_commands(commands, 0))
+        for out in outs:
+            samples.extend(out.samples)
+        return outs
+
+    for _ in range(5):
+        clock = exchange(clock)[-1].clock_ns or clock
+    motion = loop.stepper.t_ns
+    refused = exchange(1000 * NS)  # the foreign /clock: a new grid at 1000 s, refused with its sample
+    assert "not on this clock" in refused[0].warnings[0] and refused[-1].samples == []
+    assert loop.stepper.counts["refused_schedules"] == 1 and loop.stepper.t_ns == motion and loop.stepper.started
+    assert player.due(clock, wall_ns=0) is None  # this node's clock again: behind the last sample, waited out...
+    assert player.due(clock, wall_ns=CLOCK_RESET_NS - 1) is None
+    reset_at = clock
+    # ...then a reset: a new grid here, whose first command arrives before its schedule entry
+    clock = max(o.clock_ns or clock for o in exchange(clock, CLOCK_RESET_NS + 1, commands_first=True))
+    assert player.active.grid_origin_ns == reset_at == loop.stepper.playback.grid_origin_ns
+    assert loop.stepper.counts["off_clock"] == 1  # the refused grid's sample
+    for _ in range(5):
+        clock = exchange(clock, CLOCK_RESET_NS + 1)[-1].clock_ns or clock
+    stamps = [s.stamp_ns for s in samples]
+    assert loop.stepper.t_ns > motion + 500 * MS  # the motion went on, on this node's time line
+    assert np.all(np.diff(stamps) > 0) and stamps[-1] < 10 * NS
+
+
 def test_lockstep_needs_the_clock():
     with pytest.raises(ValueError, match="publish_clock"):
         SimulatorLoop(Stepper(PLANT, TASK, MS), real_time_factor=0.0, publish_clock=False, window_ns=MS)

@@ -27,8 +27,7 @@ MEMORY_BOUND = 300e6
 HUGE_FLOOD = pytest.mark.xfail(reason="80 kB messages at 5 kHz fill the shared-memory transport: the generator's "
                                "commands came late and 1058 intervals were held (0.5 s hold rule)",
                                strict=False)
-FOREIGN_CLOCK = pytest.mark.xfail(reason="a /clock from 1000 s down, beside the simulator's: the lockstep loop "
-                                  "recovered in one of two runs", strict=False)
+
 
 
 @pytest.mark.parametrize("kind", ["short", "nan", "range", pytest.param("huge", marks=HUGE_FLOOD), "garbage",
@@ -66,20 +65,26 @@ def test_malformed_joint_states_are_counted_and_the_observer_goes_on(loop, tmp_p
     assert observer.spin_until(lambda: observer.received > n + 200, 30)  # and it still takes the real ones
 
 
-@FOREIGN_CLOCK
 def test_a_backwards_clock_from_another_node_is_reported_and_time_never_runs_back(loop, tmp_path):
-    """/clock published backwards at 100 Hz for 3 s by another node, during a lockstep run."""
+    """/clock published backwards at 100 Hz for 6 s by another node, during a lockstep run (long enough for the
+    simulator to discover its publisher on 2 loaded cores)."""
     group, observer = loop
     start(group, observer, tmp_path, real_time_factor=0.0, publish_rate=100.0)
-    proc = hostile("clock_backwards", "--rate", "100", "--duration", "3")  # the generator on sim time
+    proc = hostile("clock_backwards", "--rate", "100", "--duration", "6")  # the generator on sim time
     wait_for(observer, proc, "published")
     reached = observer.simulated
     assert observer.spin_until(lambda: observer.simulated > reached + 5.0, 120), "the loop did not recover"
     group.stop(signal.SIGINT)
     assert "'/hostile_clock_backwards' also publishes /clock" in group.log("simulator")
+    assert "not on this clock" in group.log("simulator")  # the grid the generator started at 1000 s: refused
     assert "time went backwards" in group.log("excitation_generator")
     assert np.all(np.diff(observer.stamps) > 0)
-    # the generator's stamps go back only where it announced a new time line (a reset after 2 s behind)
+    # the generator's stamps go back only where it announced a new time line (a reset after 2 s behind), as its log
+    # says: a subscriber may miss one of the announcements that follow each other in the fault (the schedule is latched
+    # with depth 1)
     desired = observer.desired[0]
     back = desired[1:][np.diff(desired) <= 0]
-    assert desired.size > 100 and set(back.tolist()) <= {p.grid_origin_ns for _, p in observer.schedule}, back
+    announced = {round(float(t) * 1e9) for t in re.findall(r"playing [\d.]+ Hz from t = ([\d.]+) s",
+                                                            group.log("excitation_generator"))}
+    period = int(np.median(np.diff(desired)))  # desired_joint_states lie on their own grid: the first at or after it
+    assert desired.size > 100 and all(any(0 <= b - a < period for a in announced) for b in back), (back, announced)

@@ -21,6 +21,13 @@ Before the first command ``/clock`` is published only once the node says the gen
 samples were lost anyway, time moves on by one period after :data:`FIRST_COMMAND_RETRY_NS`
 so it sends more (a generator with nothing to play yet, waiting for the optimizer's first
 solve, is not warned about).
+
+With ``publish_clock`` this node's /clock is the only time line: a schedule entry whose grid
+starts more than :data:`OFF_CLOCK_NS` ahead of it (a generator that took another node's /clock,
+1000 s, for its own) is refused with its commands, and warned about, instead of moving the
+motion onto that time line (which left the physics waiting for commands 950 s ahead of /clock);
+the generator comes back to this clock by itself once the other publisher stops (its clock then
+runs behind its last sample: :mod:`finger_tap.loop.playback`).
 """
 
 from __future__ import annotations
@@ -42,6 +49,9 @@ MAX_LAG_NS = NS
 FIRST_COMMAND_RETRY_NS = 5 * NS
 #: Lockstep: with no command for this long (wall) after the motion started, warn (the loop is stuck), ns.
 STALL_NS = 5 * NS
+#: With ``publish_clock``: a schedule whose grid starts further ahead of this node's /clock than this is not on
+#: this clock (the generator followed another /clock publisher, or is not on sim time): refused, ns.
+OFF_CLOCK_NS = NS
 
 
 @dataclass
@@ -75,9 +85,18 @@ class SimulatorLoop:
         return self.rtf == 0.0
 
     def on_schedule(self, playback: Playback) -> Output:
-        """A schedule entry arrived."""
+        """A schedule entry arrived: followed, or refused if it is not on this node's /clock."""
+        if self.publish_clock and playback.grid_origin_ns > self.clock_ns + OFF_CLOCK_NS:
+            self.stepper.refuse(playback)
+            out = self._output([])
+            out.warnings.append(f"excitation_schedule from '{playback.source}' starts its time line at "
+                                f"{playback.grid_origin_ns * 1e-9:.6f} s, ahead of this node's /clock "
+                                f"({self.clock_ns * 1e-9:.6f} s): not on this clock (another /clock publisher, or a "
+                                "generator not on use_sim_time); refused with its commands")
+            return out
         self.stepper.follow(playback)
-        return self._output([])
+        # lockstep: commands that came before their entry waited for it; used now, or nothing would move /clock on
+        return self._lockstep_step() if self.lockstep and self.stepper.queue else self._output([])
 
     def on_commands(self, commands: Iterable[Command], wall_ns: int) -> Output:
         """Commands arrived (lockstep integrates them now; paced, the next tick does)."""
@@ -86,8 +105,10 @@ class SimulatorLoop:
             return Output()
         self.stepper.receive(commands)
         self._last_command = wall_ns
-        if not self.lockstep:
-            return Output()
+        return self._lockstep_step() if self.lockstep else Output()
+
+    def _lockstep_step(self) -> Output:
+        """Integrate every queued command; move /clock on by a window when less than half a window is left."""
         out = self._output(self.stepper.step())
         if self.stepper.seen_ns > self.clock_ns - self.window_ns // 2:
             self.clock_ns += self.window_ns

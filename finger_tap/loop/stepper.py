@@ -54,6 +54,8 @@ OTHER_PROCESS = "?"
 #: another generator), not lost commands: the motion restarts at its next period boundary instead of holding the
 #: last command over every interval between (a /clock reset to 1000 s held a million intervals at once), ns.
 RESTART_JUMP_NS = 5 * NS
+#: Commands waiting behind a refused schedule entry (:meth:`Stepper.refuse`) at most; beyond, the oldest are dropped.
+MAX_WAITING = 10_000
 #: Before the motion starts, a boundary that falls between samples is accepted within half a sample once
 #: this much of the schedule has gone by without one on the sample grid, ns.
 START_PATIENCE_NS = 2 * NS
@@ -108,6 +110,7 @@ class Stepper:
         self.events: list[str] = []  #: log lines for the node (drained by :meth:`take_events`)
         self._waiting_since: int | None = None  #: schedule time the wait for a start boundary began
         self._foreign: set[str] = set()
+        self._refused_from: int | None = None  #: commands from this sequence number on belong to a refused entry
         self.packed = plant.packed.copy()  #: the packed plant with the held external torque (writable copy)
         self._torques: list[tuple[int, int, float]] = []  #: pending (from ns, arrival number, N m), in stamp order
         self._arrivals = 0
@@ -123,6 +126,11 @@ class Stepper:
         """A schedule entry: a set switch on the followed grid, or a new grid (or generator) to follow."""
         previous = self.playback
         self.playback = playback
+        if self._refused_from is not None:  # the commands of the refused entry, before this one's, are dropped
+            kept = deque(c for c in self.queue if not self._refused_from <= c.sequence < playback.first_sequence)
+            self.counts["off_clock"] += len(self.queue) - len(kept)
+            self.queue = kept
+            self._refused_from = None
         if previous is not None and previous.same_grid(playback):
             return
         if previous is not None and previous.source != playback.source:
@@ -139,6 +147,13 @@ class Stepper:
                 self.x = None
                 self._waiting_since = None
             self.next_sequence = playback.first_sequence
+
+    def refuse(self, playback: Playback) -> None:
+        """A schedule entry not on this node's time line (another /clock publisher's): not followed. Commands from
+        its first sequence number on wait (at most :data:`MAX_WAITING`) for the next entry followed, which may come
+        after its own first commands: those before it are then dropped, counted as ``off_clock``."""
+        self._refused_from = playback.first_sequence
+        self.counts["refused_schedules"] += 1
 
     def free_run(self, source: str, first_sequence: int, stamp_ns: int) -> None:
         """Follow ``source`` without a schedule: sequence ``first_sequence`` holds from about ``stamp_ns`` (rounded
@@ -198,6 +213,12 @@ class Stepper:
             if c.sequence < p.first_sequence:
                 self.queue.popleft()
                 self.counts["before_schedule"] += 1
+                continue
+            if self._refused_from is not None and c.sequence >= self._refused_from:
+                if len(self.queue) <= MAX_WAITING:
+                    break  # whose they are, the next entry followed says
+                self.queue.popleft()
+                self.counts["off_clock"] += 1
                 continue
             stamp = p.stamp(c.sequence)
             if clock_ns is not None and stamp > clock_ns:

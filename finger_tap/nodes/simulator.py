@@ -241,6 +241,9 @@ class Simulator(FingerTapNode):
             f"{counts['intervals']} command intervals: {counts['held']} held for lack of commands, {counts['lost']} "
             f"lost in transport, {counts['late']} late, {counts['foreign']} from another publisher, "
             f"{counts['before_start']} before the motion started; {counts['torques']} external torques")
+        if counts["refused_schedules"]:
+            self.get_logger().info(f"{counts['refused_schedules']} excitation_schedule entries off this node's /clock "
+                                   f"refused, with {counts['off_clock']} of their commands")
         self.get_logger().info(f"{self._excitations.never_arrived} muscle_excitation messages never arrived "
                                "(missing from their publishers' sequence numbers)")
         super().close()
