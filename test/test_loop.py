@@ -405,13 +405,15 @@ def test_a_schedule_off_the_lockstep_clock_is_refused_with_its_commands_and_the_
     refused = exchange(1000 * NS)  # the foreign /clock: a new grid at 1000 s, refused with its sample
     assert "not on this clock" in refused[0].warnings[0] and refused[-1].samples == []
     assert loop.stepper.counts["refused_schedules"] == 1 and loop.stepper.t_ns == motion and loop.stepper.started
-    assert player.due(clock, wall_ns=0) is None  # this node's clock again: behind the last sample, waited out...
-    assert player.due(clock, wall_ns=CLOCK_RESET_NS - 1) is None
+    assert player.due(998 * NS, wall_ns=0) is None  # the foreign clock runs down: behind, waited out...
+    refused = exchange(998 * NS, CLOCK_RESET_NS + 1)  # ...then a reset there: refused too
+    assert "not on this clock" in refused[0].warnings[0] and loop.stepper.counts["refused_schedules"] == 2
+    assert player.due(clock, wall_ns=CLOCK_RESET_NS + 2) is None  # this node's clock again: behind, waited out...
     reset_at = clock
     # ...then a reset: a new grid here, whose first command arrives before its schedule entry
-    clock = max(o.clock_ns or clock for o in exchange(clock, CLOCK_RESET_NS + 1, commands_first=True))
+    clock = max(o.clock_ns or clock for o in exchange(clock, 2 * CLOCK_RESET_NS + 3, commands_first=True))
     assert player.active.grid_origin_ns == reset_at == loop.stepper.playback.grid_origin_ns
-    assert loop.stepper.counts["off_clock"] == 1  # the refused grid's sample
+    assert loop.stepper.counts["off_clock"] == 2  # the two refused grids' samples, neither played
     for _ in range(5):
         clock = exchange(clock, CLOCK_RESET_NS + 1)[-1].clock_ns or clock
     stamps = [s.stamp_ns for s in samples]

@@ -152,7 +152,8 @@ class Stepper:
         """A schedule entry not on this node's time line (another /clock publisher's): not followed. Commands from
         its first sequence number on wait (at most :data:`MAX_WAITING`) for the next entry followed, which may come
         after its own first commands: those before it are then dropped, counted as ``off_clock``."""
-        self._refused_from = playback.first_sequence
+        first = playback.first_sequence  # after another refused entry, the earlier one's commands wait too
+        self._refused_from = first if self._refused_from is None else min(self._refused_from, first)
         self.counts["refused_schedules"] += 1
 
     def free_run(self, source: str, first_sequence: int, stamp_ns: int) -> None:
