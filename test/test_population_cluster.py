@@ -136,7 +136,8 @@ def test_interrupt_keeps_finished_subjects_and_resume_skips_them(space, baseline
         _, stderr = proc.communicate(timeout=120)
     finally:
         proc.kill()
-    assert proc.returncode == 130, stderr
+    # 130, or death by SIGINT (seen once in the study's test under CI load): a shell shows 130 either way
+    assert proc.returncode in (130, -signal.SIGINT), stderr
     assert "--resume" in stderr and "Traceback" not in stderr
     parts = sorted((tmp_path / "subjects").glob("*.parquet"))
     assert 1 <= len(parts) < TASKS

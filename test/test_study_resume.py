@@ -153,7 +153,8 @@ def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, (out, err)
+    # 130, or death by SIGINT (CI saw -2 once, after the handled interrupt had been reported): a shell shows 130
+    assert proc.returncode in (130, -signal.SIGINT), (out, err)
     assert f"interrupted: finished cases are in {path}; rerun to resume" in err and "Traceback" not in err, err
     finished = cases()
     assert [r["frequency"] for r in finished] == [2.0] and not (tmp_path / "study.json.tmp").exists(), out
