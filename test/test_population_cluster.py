@@ -99,6 +99,7 @@ def test_two_workers_write_the_whole_table_and_summary(baseline):
     for worker in session["worker_states"]:  # the warm-up loaded every kernel; the tasks loaded none
         assert Path(worker["package"]) == Path(finger_tap.__file__).resolve()  # the workers run this checkout
         assert worker["numba_threads"] == 1 and worker["warm_up_seconds"] > 0
+        assert worker["malloc_trim_threshold"] == ""  # Dask's 65536 cost the subjects 7.5-13 % CPU
         assert worker["kernels_now"] == worker["kernels_after_warm_up"] > 0
     for name in ("population_fmax_histogram.png", "population_fmax_vs_parameters.png", "population_sensitivity.png"):
         assert (baseline / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

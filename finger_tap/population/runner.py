@@ -29,11 +29,23 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-#: Dask settings of the workers this process starts (a LocalCluster's; a remote cluster's workers are started with
-#: ``NUMBA_NUM_THREADS=1`` by whoever starts them: docs/POPULATION.md). Dask also sets the environment variables in
-#: this process, where numba is already loaded.
-WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.NUMBA_NUM_THREADS": 1,
-                 "distributed.worker.profile.enabled": False}
+#: Variables of Dask's default worker environment left out: ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed memory
+#: back to the system) fixes glibc's trim and mmap thresholds, so the solver's large numpy temporaries are mapped,
+#: faulted in and unmapped again each time: +7.5 and +13 % CPU over 8 quick subjects in one process (24 December).
+LEFT_OUT_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def worker_config() -> dict[str, object]:
+    """Dask settings of the workers this process starts (a LocalCluster's; a remote cluster's workers are started
+    with ``NUMBA_NUM_THREADS=1`` by whoever starts them: docs/POPULATION.md): Dask's worker environment with one
+    numba thread and without :data:`LEFT_OUT_ENVIRON`, and no statistical profiler. Dask also sets the environment
+    variables in this process, where numba is already loaded."""
+    import dask
+
+    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+               if k not in LEFT_OUT_ENVIRON}
+    return {"distributed.nanny.pre-spawn-environ": {**environ, "NUMBA_NUM_THREADS": 1},
+            "distributed.worker.profile.enabled": False}
 
 
 @contextlib.contextmanager
@@ -48,8 +60,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     # for the workers of a LocalCluster, including those restarted after a crash (so for as long as the client
     # lives): one numba thread each, set before the process starts (numba reads it at import; with its default
     # of one per core, two workers on two cores ran four threads: 1.58x the throughput of one worker); and no
-    # statistical profiler sampling the task's thread every 10 ms
-    with dask.config.set(WORKER_CONFIG):
+    # statistical profiler sampling the task's thread every 10 ms; and glibc's malloc left to its own thresholds
+    with dask.config.set(worker_config()):
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout="20s")

@@ -4,7 +4,7 @@
 including one the nanny restarts after a crash, before the worker takes tasks. It sets
 ``NUMBA_NUM_THREADS=1`` where numba is not loaded yet (a worker is one core; numba reads it at
 import, so this module imports nothing of numba or finger_tap's numerics at top level; a
-LocalCluster's workers get it before they start, :data:`~finger_tap.population.runner.WORKER_CONFIG`,
+LocalCluster's workers get it before they start, :func:`~finger_tap.population.runner.worker_config`,
 as distributed imports numba first), then solves a tiny problem in a thread
 (the worker's event loop keeps answering the scheduler) so that every kernel a subject uses is
 loaded from numba's on-disk cache, or compiled into it, once per worker process: a task then
@@ -56,13 +56,15 @@ def loaded_kernels() -> int:
 
 
 def state() -> dict[str, float | int]:
-    """This worker's warm-up: seconds, kernels loaded after it and now, numba's thread count, process, package."""
+    """This worker's warm-up: seconds, kernels loaded after it and now, numba's thread count, process, package, and
+    ``MALLOC_TRIM_THRESHOLD_`` ('' when unset)."""
     import numba
 
     import finger_tap
 
     return {**_STATE, "kernels_now": loaded_kernels(), "numba_threads": numba.get_num_threads(),
-            "pid": os.getpid(), "package": str(Path(finger_tap.__file__).resolve())}
+            "pid": os.getpid(), "package": str(Path(finger_tap.__file__).resolve()),
+            "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_", "")}
 
 
 class WarmUp(WorkerPlugin):
