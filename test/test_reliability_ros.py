@@ -28,10 +28,9 @@ MEMORY_BOUND = 300e6
 #: 2-core machine (margin 2.4x); the 52-byte kinds, below 5 %.
 NEVER_ARRIVED = {"huge": 0.2}
 #: Known failure (issue 11 stays open for it), measured on a quiet 2-core machine on 24 December.
-HUGE_FLOOD = pytest.mark.xfail(reason="80 kB messages at 5 kHz: the loop holds (0 held, 0 lost, motion within 0.07 deg "
-                               "of offline) but the simulator grew by 358 MB in 1 of 3 runs, above the 300 MB bound "
-                               "(the polled queue's 160 MB plus the middleware's buffers): not shown bounded yet",
-                               strict=False)
+HUGE_FLOOD = pytest.mark.xfail(reason="80 kB messages at 5 kHz: the loop holds (0 held, 0 lost, motion within 0.11 deg "
+                               "of offline) but the simulator's memory grows with the flood's length: +288, +454, "
+                               "+625 MB after 5, 15, 30 s (the bound is 300 MB)", strict=False)
 
 
 
