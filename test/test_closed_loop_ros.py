@@ -38,11 +38,15 @@ def test_plans_switch_at_their_boundary_and_late_ones_are_dropped(loop, tmp_path
     steps = zip(stats, counts[:-1], counts[1:], strict=True)
     published = {round(r["boundary_time"] * 1e9) for r, before, after in steps if after > before}
     switches = [p.set_origin_ns for _, p in observer.schedule[1:]]
-    assert all(any(abs(s - b) <= 1 for b in published) for s in switches), (switches, sorted(published))
+    # replan_stats is volatile: the observer may match it after the first plans (CI: the plan for 3.501 s switched in,
+    # its stats unseen), so the switches judged are those from the first boundary whose stats it received
+    seen_from = round(stats[0]["boundary_time"] * 1e9) - 1
+    judged = [s for s in switches if s >= seen_from]
+    assert all(any(abs(s - b) <= 1 for b in published) for s in judged), (judged, sorted(published))
     # the generator played each published plan at its boundary or dropped it: late, or for a boundary not playing
     dropped = re.search(r"dropped: (\d+) late, (\d+) off", group.log("excitation_generator"))
     late, off = (int(v) for v in dropped.groups()) if dropped else (0, 0)
-    assert len(switches) + late + off <= last["published"]
+    assert len(switches) + late + off <= last["published"]  # the counter counts every plan, its stats seen or not
     assert "re-plans started" in group.log("optimizer")
 
 
