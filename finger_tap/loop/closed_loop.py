@@ -7,7 +7,7 @@ sample), the very commands the generator will send until the boundary (its serie
 middle of each sample interval, clipped to [0, 1]) under the simulator's zero-order hold
 (:func:`~finger_tap.model.simulation.integrate_held`): without a disturbance it is the
 simulator's own state, bit for bit. The new set starts with the first sample whose interval's
-middle is past the boundary (:class:`~finger_tap.loop.playback.Player`), so that sample's stamp
+middle is at or past the boundary (:class:`~finger_tap.loop.playback.Player`), so that sample's stamp
 is where the plan starts, at theta_d's phase of its offset from the boundary.
 
 A plan must reach the generator before that sample: :meth:`Scheduler.in_time` says whether it
@@ -91,7 +91,7 @@ class Scheduler:
         cycles = math.floor((now_ns - playback.set_origin_ns) / period) + 1
         cycles += (-cycles) % self.every
         boundary = playback.set_origin_ns + round(cycles * period)
-        target = Target(boundary, self.first_sample(playback, boundary))
+        target = Target(boundary, playback.first_sample(boundary))
         if target.boundary_ns in self.planned or target.first_sample_ns - now_ns > self.lead_ns:
             return None
         if target.first_sample_ns - now_ns <= self.margin_ns:  # too close already: the next one
@@ -99,13 +99,6 @@ class Scheduler:
         self.planned.add(target.boundary_ns)
         self.counts["started"] += 1
         return target
-
-    @staticmethod
-    def first_sample(playback: Playback, boundary_ns: int) -> int:
-        """The stamp of the first sample whose interval's middle is past ``boundary_ns``."""
-        T = playback.sample_period_ns
-        k = math.floor((boundary_ns - playback.grid_origin_ns - T / 2) / T) + 1
-        return playback.grid_origin_ns + k * T
 
     def predict(self, playback: Playback, observation: Observation, target: Target) -> State:
         """The state at the target's first sample: the observed state carried forward under the commands the

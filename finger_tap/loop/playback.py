@@ -79,6 +79,12 @@ class Playback:
         cycles = (stamp_ns - self.set_origin_ns) / self.period_ns
         return (cycles - round(cycles)) * self.period_ns
 
+    def first_sample(self, boundary_ns: int) -> int:
+        """The stamp of the grid's first sample whose hold interval's middle is at or past ``boundary_ns``: the
+        first sample of a set that takes over there, ns."""
+        T = self.sample_period_ns
+        return self.grid_origin_ns - ((self.grid_origin_ns + T // 2 - boundary_ns) // T) * T  # ceil, in integers
+
     def on_boundary(self, stamp_ns: int, tolerance_ns: float = ON_BOUNDARY_NS) -> bool:
         """Whether a sample starting at ``stamp_ns`` starts a period of the set (its phase is 0)."""
         return stamp_ns >= self.set_origin_ns and abs(self.boundary_offset(stamp_ns)) <= tolerance_ns
@@ -147,13 +153,9 @@ class Player:
         """Why a set made for ``boundary_ns`` cannot start there ("late", "off_boundary"), or None."""
         if self.active is None or self.next_index is None or not self.active.on_boundary(boundary_ns):
             return "off_boundary"
-        if self._first_index(boundary_ns) < self.next_index:
+        if self.active.first_sample(boundary_ns) < self.next_index * self.period:
             return "late"
         return None
-
-    def _first_index(self, boundary_ns: int) -> int:
-        """The grid index of the first sample whose hold interval's middle is at or past ``boundary_ns``."""
-        return -((self.period // 2 - boundary_ns) // self.period)  # ceil((boundary - T/2) / T)
 
     def due(self, now_ns: int, wall_ns: int = 0) -> Batch | None:
         """Every sample with t_k <= ``now_ns`` not yet published (None: nothing to publish).
@@ -217,7 +219,7 @@ class Player:
         if boundary is None:  # the next boundary
             cycles = math.ceil((stamps[0] - active.set_origin_ns) / active.period_ns - 1e-9)
             boundary = active.set_origin_ns + round(cycles * active.period_ns)
-        split = int(np.searchsorted(stamps, self._first_index(boundary) * self.period))
+        split = int(np.searchsorted(stamps, active.first_sample(boundary)))
         if split == stamps.size:
             return [(active, stamps)]
         self.pending = None
