@@ -13,11 +13,26 @@ from finger_tap.model import default_plant, load_coefficients
 from finger_tap.model.sensitivity import _adjoint, _record, _tangent
 from finger_tap.optim import BatchSimulator, default_task
 from finger_tap.optim.derivatives import TaskDerivatives
-from finger_tap.optim.objective import FD_STEP, Objective
+from finger_tap.optim.objective import Objective
 
 DATA = Path(__file__).resolve().parents[1] / "test" / "data"
 #: Target: an exact gradient costs at most this many simulations of the same horizon.
 TARGET = 5.0
+#: Step of the difference batches the exact derivatives replaced (the solver before issue 14).
+FD_STEP = 1e-6
+
+
+def _forward_difference_gradient(objective: Objective, x: np.ndarray) -> tuple[float, np.ndarray]:
+    """J(x) and dJ/dx by forward differences along the coefficient axes: one batch of 31 simulations."""
+    j = objective.costs(np.vstack([x, x + FD_STEP * np.eye(x.size)]))
+    return float(j[0]), (j[1:] - j[0]) / FD_STEP
+
+
+def _central_difference_jacobian(objective: Objective, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals r(x) and dr/dx by central differences: one batch of 61 simulations."""
+    eye = FD_STEP * np.eye(x.size)
+    r = objective.residuals(np.vstack([x, x + eye, x - eye]))
+    return r[0], (r[1 : x.size + 1] - r[x.size + 1 :]).T / (2.0 * FD_STEP)
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -60,14 +75,14 @@ def _report(frequency: int) -> None:
     one = linear[None]
     exact = td.cost_gradient(linear).gradient.ravel()  # compiles on a cold cache
     td.residual_jacobian(linear)
-    _, fd = objective.cost_and_gradient(x)
-    objective.residuals_and_jacobian(x)
+    _, fd = _forward_difference_gradient(objective, x)
+    _central_difference_jacobian(objective, x)
     repeats = 60 if frequency == 2 else 150
     t_sim = _median_ms(lambda: sim.costs(one), 3 * repeats)
     t_grad = _median_ms(lambda: td.cost_gradient(linear), repeats)
     t_gn = _median_ms(lambda: td.residual_jacobian(linear), repeats)
-    t_fd31 = _median_ms(lambda: objective.cost_and_gradient(x), repeats // 3)
-    t_fd61 = _median_ms(lambda: objective.residuals_and_jacobian(x), repeats // 3)
+    t_fd31 = _median_ms(lambda: _forward_difference_gradient(objective, x), repeats // 3)
+    t_fd61 = _median_ms(lambda: _central_difference_jacobian(objective, x), repeats // 3)
     passes = _passes(td, linear, repeats)
     print(f"\n{frequency} Hz, {task.cycles:g} cycles, {sim.grid.n_steps} steps of {sim.grid.step * 1e3:.3g} ms "
           f"(optimum of test/data/coefficients_{frequency}hz.yaml):")

@@ -16,7 +16,7 @@ import pytest
 
 from finger_tap.model import TimeGrid, default_plant, load_coefficients
 from finger_tap.model import layout as L
-from finger_tap.model.dynamics import _quadratic, derivative_partials, derivatives, quadratic_weights
+from finger_tap.model.dynamics import _quadratic, derivatives, derivatives_with_partials, quadratic_weights
 from finger_tap.model.excitation import fourier_basis
 from finger_tap.model.muscle import (
     _fiber_forces,
@@ -27,7 +27,7 @@ from finger_tap.model.muscle import (
     clamp_activation,
     clamp_activation_slope,
     contraction,
-    contraction_partials,
+    contraction_with_partials,
     fiber_velocity,
     fiber_velocity_partials,
     musculotendon_length,
@@ -235,7 +235,8 @@ def test_activation_rate_partials(u, a):
 @pytest.mark.parametrize(("a", "l_ce", "l_mt"), [(0.3, 0.175, 0.3285), (0.9, 0.19, 0.3465), (0.5, 0.16, 0.3)])
 @pytest.mark.parametrize("base", [L.FLEXOR, L.EXTENSOR])
 def test_contraction_partials(a, l_ce, l_mt, base):
-    dv_da, dv_dlce, dv_dlmt, dft_dlmt = contraction_partials(a, l_ce, l_mt, PACKED, base)
+    *values, dv_da, dv_dlce, dv_dlmt, dft_dlmt = contraction_with_partials(a, l_ce, l_mt, PACKED, base)
+    assert tuple(values) == contraction(a, l_ce, l_mt, PACKED, base)  # the simulator's numbers, to the bit
     x = np.array([a, l_ce, l_mt])
     fd = _central(lambda y: np.array(contraction(y[0], y[1], y[2], PACKED, base)[:2]), x, np.array([1e-7, 1e-9, 1e-9]))
     # rows (v, f_t); columns (a, l_ce, l_mt); the differences round to eps |v| / 1e-9 ~ 2e-7 (1/s)
@@ -262,11 +263,14 @@ def test_static_fiber_length_slope_by_implicit_function_theorem(a, theta):
     (0.3, 0.0, 0.02, 0.9, 0.185, 0.172, 0.6, 0.3),  # flexor fibre stretched beyond L_opt
 ])
 def test_derivative_partials_are_the_state_jacobian(state):
-    """All 48 partials of derivatives() (6 rates by 6 states and 2 excitations), zeros included."""
+    """All 48 partials of derivatives() (6 rates by 6 states and 2 excitations), zeros included; the
+    derivatives themselves are the simulator's to the bit."""
     x = np.array(state)
     steps = np.concatenate([1e-7 * STATE_SCALE, [1e-7, 1e-7]])
     fd = _central(lambda y: np.array(derivatives(*y, PACKED)[:6]), x, steps)
-    d = derivative_partials(*x, PACKED)
+    both = derivatives_with_partials(*x, PACKED)
+    assert both[:7] == derivatives(*x, PACKED)
+    d = both[7:]
     exact = np.zeros((6, 8))
     exact[0, 1] = 1.0
     exact[1, [0, 4, 5]] = d[0:3]

@@ -17,7 +17,7 @@ from finger_tap.model.muscle import (
     activation_rate,
     activation_rate_partials,
     contraction,
-    contraction_partials,
+    contraction_with_partials,
     musculotendon_length,
     musculotendon_length_slope,
 )
@@ -53,48 +53,60 @@ def derivatives(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _muscle_partials(theta, a, l_ce, u, p, base):
-    """One muscle's partials in the state Jacobian: (dtau/dtheta (N m/rad), dtau/dl_ce (N), d a_dot/da (1/s),
-    d a_dot/du (1/s), dv/dtheta (m/s/rad), dv/da (m/s), dv/dl_ce (1/s)); tau is its joint torque."""
-    dv_da, dv_dlce, dv_dlmt, dft_dlmt = contraction_partials(a, l_ce, musculotendon_length(theta, p, base), p, base)
+def _muscle_with_partials(theta, a, l_ce, u, p, base):
+    """One muscle's terms of :func:`derivatives` and its partials in the state Jacobian, from one evaluation
+    of its curves: (v (m/s), f_t, stiffness rate (1/s), a_dot (1/s), dtau/dtheta (N m/rad), dtau/dl_ce (N),
+    d a_dot/da (1/s), d a_dot/du (1/s), dv/dtheta (m/s/rad), dv/da (m/s), dv/dl_ce (1/s)); tau is its joint
+    torque."""
+    v, f_t, stiff, dv_da, dv_dlce, dv_dlmt, dft_dlmt = contraction_with_partials(
+        a, l_ce, musculotendon_length(theta, p, base), p, base)
     dlmt_dtheta = musculotendon_length_slope(p, base)
     # the joint torque is linear in the tendon forces: its partials are the torques of unit forces
     unit = joint_torque(1.0, 0.0, p) if base == L.FLEXOR else joint_torque(0.0, 1.0, p)
+    rate = activation_rate(u, a, p[L.T_ACT], p[L.T_DEACT], p[L.A_MIN])
     drate_du, drate_da = activation_rate_partials(u, a, p[L.T_ACT], p[L.T_DEACT], p[L.A_MIN])
-    return (unit * dft_dlmt * dlmt_dtheta, -unit * dft_dlmt, drate_da, drate_du,
+    return (v, f_t, stiff, rate, unit * dft_dlmt * dlmt_dtheta, -unit * dft_dlmt, drate_da, drate_du,
             dv_dlmt * dlmt_dtheta, dv_da, dv_dlce)
 
 
 @njit(cache=True, error_model="numpy")
-def derivative_partials(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
-    """The nonzero partials of :func:`derivatives` (omega' = alpha, a' = rate, l_ce' = v), SI units.
+def derivatives_with_partials(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
+    """:func:`derivatives` (its 7 entries, the same numbers) followed by the 13 nonzero partials of the
+    state derivative (omega' = alpha, a' = rate, l_ce' = v), SI units, from one evaluation of the curves.
 
-    Returns the 13-tuple (dalpha/dtheta, dalpha/dl_f, dalpha/dl_e, da_f'/da_f, da_f'/du_f,
+    The partials, entries 7 to 19: (dalpha/dtheta, dalpha/dl_f, dalpha/dl_e, da_f'/da_f, da_f'/du_f,
     da_e'/da_e, da_e'/du_e, dv_f/dtheta, dv_f/da_f, dv_f/dl_f, dv_e/dtheta, dv_e/da_e, dv_e/dl_e);
-    the only other nonzero one is dtheta'/domega = 1.
+    the only other nonzero one is dtheta'/domega = 1. (Sharing the curves makes the recording pass of
+    :mod:`~finger_tap.model.sensitivity` cost 1.3 simulations instead of 2.1: docs/OPTIMIZATION.md.)
     """
-    tq_f, tl_f, ra_f, ru_f, vt_f, va_f, vl_f = _muscle_partials(theta, a_f, l_f, u_f, p, L.FLEXOR)
-    tq_e, tl_e, ra_e, ru_e, vt_e, va_e, vl_e = _muscle_partials(theta, a_e, l_e, u_e, p, L.EXTENSOR)
+    v_f, ft_f, stiff_f, da_f, tq_f, tl_f, ra_f, ru_f, vt_f, va_f, vl_f = _muscle_with_partials(
+        theta, a_f, l_f, u_f, p, L.FLEXOR)
+    v_e, ft_e, stiff_e, da_e, tq_e, tl_e, ra_e, ru_e, vt_e, va_e, vl_e = _muscle_with_partials(
+        theta, a_e, l_e, u_e, p, L.EXTENSOR)
     inertia = p[L.INERTIA]
+    gravity = p[L.MASS] * p[L.GRAVITY] * p[L.COM_DISTANCE] * math.cos(theta)
+    alpha = (gravity + joint_torque(ft_f, ft_e, p) + p[L.EXTERNAL_TORQUE]) / inertia
     dgravity = -p[L.MASS] * p[L.GRAVITY] * p[L.COM_DISTANCE] * math.sin(theta)
-    return ((dgravity + tq_f + tq_e) / inertia, tl_f / inertia, tl_e / inertia, ra_f, ru_f, ra_e, ru_e,
+    return (omega, alpha, da_f, da_e, v_f, v_e, max(stiff_f, stiff_e),
+            (dgravity + tq_f + tq_e) / inertia, tl_f / inertia, tl_e / inertia, ra_f, ru_f, ra_e, ru_e,
             vt_f, va_f, vl_f, vt_e, va_e, vl_e)
 
 
 @njit(cache=True, error_model="numpy", inline="always")  # inlined: a call returning the stage tuples cost 9 %
-def rk4_stages(x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p):
+def rk4_stages(deriv, x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p):
     """Stages 2 to 4 of classical RK4 from the first stage k1: (X2, k2, X3, k3, X4, k4).
 
-    X_i is the state at which stage i evaluates :func:`derivatives`, k_i its result; the
-    excitations are (ufm, uem) at stages 2 and 3, (uf1, ue1) at stage 4.
+    X_i is the state at which stage i evaluates ``deriv`` (:func:`derivatives`, or
+    :func:`derivatives_with_partials`, whose first six entries are the same), k_i its result;
+    the excitations are (ufm, uem) at stages 2 and 3, (uf1, ue1) at stage 4.
     """
     hh = 0.5 * h
     X2 = (x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2], x3 + hh * k1[3], x4 + hh * k1[4], x5 + hh * k1[5])
-    k2 = derivatives(X2[0], X2[1], X2[2], X2[3], X2[4], X2[5], ufm, uem, p)
+    k2 = deriv(X2[0], X2[1], X2[2], X2[3], X2[4], X2[5], ufm, uem, p)
     X3 = (x0 + hh * k2[0], x1 + hh * k2[1], x2 + hh * k2[2], x3 + hh * k2[3], x4 + hh * k2[4], x5 + hh * k2[5])
-    k3 = derivatives(X3[0], X3[1], X3[2], X3[3], X3[4], X3[5], ufm, uem, p)
+    k3 = deriv(X3[0], X3[1], X3[2], X3[3], X3[4], X3[5], ufm, uem, p)
     X4 = (x0 + h * k3[0], x1 + h * k3[1], x2 + h * k3[2], x3 + h * k3[3], x4 + h * k3[4], x5 + h * k3[5])
-    k4 = derivatives(X4[0], X4[1], X4[2], X4[3], X4[4], X4[5], uf1, ue1, p)
+    k4 = deriv(X4[0], X4[1], X4[2], X4[3], X4[4], X4[5], uf1, ue1, p)
     return X2, k2, X3, k3, X4, k4
 
 
@@ -115,7 +127,7 @@ def rk4_combine(x0, x1, x2, x3, x4, x5, k1, k2, k3, k4, h):
 @njit(cache=True, error_model="numpy")
 def _rk4(x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p):
     """Classical RK4 step from a precomputed first stage k1."""
-    _, k2, _, k3, _, k4 = rk4_stages(x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p)
+    _, k2, _, k3, _, k4 = rk4_stages(derivatives, x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p)
     return rk4_combine(x0, x1, x2, x3, x4, x5, k1, k2, k3, k4, h)
 
 

@@ -214,22 +214,24 @@ def contraction(a: float, l_ce: float, l_mt: float, p, base: int):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def contraction_partials(a: float, l_ce: float, l_mt: float, p, base: int):
-    """Partials of :func:`contraction`'s fibre velocity v (m/s) and normalized tendon force f_t.
+def contraction_with_partials(a: float, l_ce: float, l_mt: float, p, base: int):
+    """:func:`contraction`'s three outputs (the same numbers) and their partials, from one evaluation of the curves.
 
-    Returns (dv/da (m/s), dv/dl_ce (1/s), dv/dl_mt (1/s), df_t/dl_mt (1/m)); the tendon
-    strain depends on l_mt - l_ce only, so df_t/dl_ce = -df_t/dl_mt.
+    Returns (v (m/s), f_t, stiffness rate (1/s), dv/da (m/s), dv/dl_ce (1/s), dv/dl_mt (1/s),
+    df_t/dl_mt (1/m)); the tendon strain depends on l_mt - l_ce only, so df_t/dl_ce = -df_t/dl_mt.
     """
     l_opt = p[base + L.L_OPT]
+    l_s = p[base + L.L_SLACK]
     l_norm, f_t, df_t, f_pe, df_pe, f_l, a_c = _fiber_forces(a, l_ce, l_mt, p, base)
     f_ce = f_t - f_pe
     v_norm, dv_df = fiber_velocity(a_c, f_l, f_ce, p[L.AF], p[L.FLEN])
     dv_da, dv_dfl = fiber_velocity_partials(a_c, f_l, f_ce, v_norm, p[L.AF], p[L.FLEN])
     speed = p[L.V_MAX] * l_opt
-    dft_dlmt = df_t / p[base + L.L_SLACK]
+    dft_dlmt = df_t / l_s
     dfl_dlce = active_force_length_slope(l_norm, p[L.GAMMA], f_l) / l_opt
     dv_dlce = speed * (dv_dfl * dfl_dlce - dv_df * (dft_dlmt + df_pe / l_opt))
-    return speed * dv_da * clamp_activation_slope(a, p[L.A_MIN]), dv_dlce, speed * dv_df * dft_dlmt, dft_dlmt
+    return (v_norm * speed, f_t, speed * dv_df * (df_t / l_s + df_pe / l_opt),
+            speed * dv_da * clamp_activation_slope(a, p[L.A_MIN]), dv_dlce, speed * dv_df * dft_dlmt, dft_dlmt)
 
 
 @njit(cache=True, error_model="numpy")

@@ -6,7 +6,8 @@ a grid, each split into m equal substeps by :func:`~finger_tap.model.dynamics.su
 branch the simulator takes), and sums J1, J2 by the trapezoid rule on the step grid.
 A forward pass (:func:`_record`) repeats that computation operation for operation, so its
 states and costs are the simulator's, and stores the Jacobian of
-:func:`~finger_tap.model.dynamics.derivatives` at every RK4 stage; two linear passes over
+:func:`~finger_tap.model.dynamics.derivatives` at every RK4 stage (each stage evaluates the
+curves once for both: :func:`~finger_tap.model.dynamics.derivatives_with_partials`); two linear passes over
 that record give the derivatives:
 
 - the **adjoint** (reverse) pass, :func:`_adjoint`: dJ1 and dJ2 with respect to the
@@ -30,9 +31,8 @@ Coefficient derivatives are with respect to the linear form, flexor block then e
 block, ``[A0, alpha_1..alpha_K, beta_1..beta_K]`` each, u = basis @ c (:mod:`excitation`).
 
 The small per-stage helpers are ``inline="always"``: as calls (numba did not inline them)
-they took two thirds of the adjoint pass. The recording step itself is not: inlining
-:func:`~finger_tap.model.dynamics.derivative_partials` into its four stages saved another
-15 % of a gradient but quadrupled the compile time (43 s instead of 11 s).
+they took two thirds of the adjoint pass. The recording step itself is not inlined into the
+pass (inlining the stage Jacobian into its four stages quadrupled the compile time).
 """
 
 from __future__ import annotations
@@ -43,8 +43,7 @@ from numba import njit
 from finger_tap.model import layout as L
 from finger_tap.model.dynamics import (
     _quadratic,
-    derivative_partials,
-    derivatives,
+    derivatives_with_partials,
     quadratic_weights,
     rk4_combine,
     rk4_stages,
@@ -53,29 +52,30 @@ from finger_tap.model.dynamics import (
 )
 from finger_tap.model.muscle import clamp_activation_slope, musculotendon_length, static_fiber_length_slope
 
-#: Entries of :func:`~finger_tap.model.dynamics.derivative_partials`, stored per RK4 stage.
+#: Partials per RK4 stage: entries 7 on of :func:`~finger_tap.model.dynamics.derivatives_with_partials`.
 N_PARTIALS = 13
 #: Functionals of the adjoint pass: J1 (effort), J2 (tracking).
 N_COSTS = 2
 
 
-@njit(cache=True, error_model="numpy")
-def _store_partials(partials, row, x0, x1, x2, x3, x4, x5, u_f, u_e, p):
-    """Write the state Jacobian at one stage into ``partials[row]``."""
-    d = derivative_partials(x0, x1, x2, x3, x4, x5, u_f, u_e, p)
+@njit(cache=True, error_model="numpy", inline="always")
+def _store_partials(partials, row, k):
+    """Write the state Jacobian of one stage (entries 7 on of its
+    :func:`~finger_tap.model.dynamics.derivatives_with_partials`) into ``partials[row]``."""
     for j in range(N_PARTIALS):
-        partials[row, j] = d[j]
+        partials[row, j] = k[7 + j]
 
 
 @njit(cache=True, error_model="numpy")
-def _recorded_rk4(x0, x1, x2, x3, x4, x5, k1, uf0, ue0, ufm, uem, uf1, ue1, h, p, partials, row):
-    """One RK4 (sub)step as :func:`~finger_tap.model.dynamics.rk4_step` takes it, recording the
-    Jacobian at its four stages in ``partials[row : row + 4]``."""
-    X2, k2, X3, k3, X4, k4 = rk4_stages(x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p)
-    _store_partials(partials, row, x0, x1, x2, x3, x4, x5, uf0, ue0, p)
-    _store_partials(partials, row + 1, X2[0], X2[1], X2[2], X2[3], X2[4], X2[5], ufm, uem, p)
-    _store_partials(partials, row + 2, X3[0], X3[1], X3[2], X3[3], X3[4], X3[5], ufm, uem, p)
-    _store_partials(partials, row + 3, X4[0], X4[1], X4[2], X4[3], X4[4], X4[5], uf1, ue1, p)
+def _recorded_rk4(x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p, partials, row):
+    """One RK4 (sub)step as :func:`~finger_tap.model.dynamics.rk4_step` takes it, from its first stage k1
+    (a :func:`~finger_tap.model.dynamics.derivatives_with_partials` result), recording the Jacobian at its
+    four stages in ``partials[row : row + 4]``."""
+    _, k2, _, k3, _, k4 = rk4_stages(derivatives_with_partials, x0, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p)
+    _store_partials(partials, row, k1)
+    _store_partials(partials, row + 1, k2)
+    _store_partials(partials, row + 2, k3)
+    _store_partials(partials, row + 3, k4)
     return rk4_combine(x0, x1, x2, x3, x4, x5, k1, k2, k3, k4, h)
 
 
@@ -109,13 +109,13 @@ def _record(p, u, h, x0, theta_d, amplitude, states):
         uf0, ue0 = u[2 * k, 0], u[2 * k, 1]
         ufm, uem = u[2 * k + 1, 0], u[2 * k + 1, 1]
         uf1, ue1 = u[2 * k + 2, 0], u[2 * k + 2, 1]
-        k1 = derivatives(x0_, x1, x2, x3, x4, x5, uf0, ue0, p)
+        k1 = derivatives_with_partials(x0_, x1, x2, x3, x4, x5, uf0, ue0, p)
         m = substep_count(k1[6], h)
         substeps[k] = m
         if row + 4 * m > partials.shape[0]:
             partials = _grown(partials, row + 4 * m)
         if m == 1:
-            x0_, x1, x2, x3, x4, x5 = _recorded_rk4(x0_, x1, x2, x3, x4, x5, k1, uf0, ue0, ufm, uem, uf1, ue1, h, p,
+            x0_, x1, x2, x3, x4, x5 = _recorded_rk4(x0_, x1, x2, x3, x4, x5, k1, ufm, uem, uf1, ue1, h, p,
                                                     partials, row)
             row += 4
         else:
@@ -124,9 +124,9 @@ def _record(p, u, h, x0, theta_d, amplitude, states):
                 s0, sm, s1 = substep_fractions(i, m)
                 uf_0, ue_0 = _quadratic(uf0, ufm, uf1, s0), _quadratic(ue0, uem, ue1, s0)
                 if i > 0:
-                    k1 = derivatives(x0_, x1, x2, x3, x4, x5, uf_0, ue_0, p)
+                    k1 = derivatives_with_partials(x0_, x1, x2, x3, x4, x5, uf_0, ue_0, p)
                 x0_, x1, x2, x3, x4, x5 = _recorded_rk4(
-                    x0_, x1, x2, x3, x4, x5, k1, uf_0, ue_0,
+                    x0_, x1, x2, x3, x4, x5, k1,
                     _quadratic(uf0, ufm, uf1, sm), _quadratic(ue0, uem, ue1, sm),
                     _quadratic(uf0, ufm, uf1, s1), _quadratic(ue0, uem, ue1, s1),
                     hs, p, partials, row,
