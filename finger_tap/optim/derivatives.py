@@ -12,7 +12,7 @@ Coefficients are the linear form (2, 2K+1), rows flexor, extensor (:mod:`finger_
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,23 @@ class CostGradient:
     d_tracking_start: np.ndarray  #: dJ2/dx0 (6,)
     gradient_start: np.ndarray  #: dJ/dx0 (6,)
     end_state: np.ndarray  #: x(t_end) (6,)
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One recording pass at a coefficient set: J1, J2, the states and what the linear passes read.
+
+    Made by :meth:`TaskDerivatives.record`; :meth:`TaskDerivatives.gradient` runs the adjoint
+    over it only when asked (a line search evaluates far more points than it takes gradients at).
+    """
+
+    effort: float  #: J1
+    tracking: float  #: J2
+    cost: float  #: J = mu J1 + (1 - mu) J2
+    start_jacobian: np.ndarray = field(repr=False)  #: d x0 / dc (6, 2 (2K+1)); zero for an explicit start
+    states: np.ndarray = field(repr=False)  #: (n+1, 6) on the step grid
+    partials: np.ndarray = field(repr=False)  #: stage Jacobians (4 sum(m), 13)
+    substeps: np.ndarray = field(repr=False)  #: RK4 substeps per step (n,)
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +118,9 @@ class TaskDerivatives:
         x0 = _static_start(self.packed, self.theta0, self.omega0, u0[0], u0[1])
         return x0, np.kron(start_sensitivity(self.packed, x0, u0[0], u0[1]), self.basis[0])
 
-    def _run(self, linear: np.ndarray, x0: np.ndarray | None):
-        """(d x0/dc, states, J1, J2, stage Jacobians, substeps) of one recording pass from x0 or the default start."""
+    def record(self, linear: np.ndarray, x0: np.ndarray | None = None) -> Recording:
+        """One recording pass at coefficients (2, 2K+1) from x0 (6,) or the default start: J1, J2, J
+        (the simulator's numbers) and what :meth:`gradient` needs."""
         u = self.excitations(linear)
         if x0 is None:
             x0, dx0 = self.start(linear)
@@ -110,22 +128,26 @@ class TaskDerivatives:
             x0, dx0 = np.ascontiguousarray(x0, dtype=float).reshape(6), np.zeros((6, self.size))
         states = np.empty((self.n_steps + 1, 6))
         j1, j2, partials, substeps = _record(self.packed, u, self.step, x0, self.theta_d, self.amplitude, states)
-        return dx0, states, j1, j2, partials, substeps
+        mu = self.effort_weight
+        return Recording(j1, j2, mu * j1 + (1.0 - mu) * j2, dx0, states, partials, substeps)
 
     def cost_gradient(self, linear: np.ndarray, x0: np.ndarray | None = None) -> CostGradient:
         """J1, J2, J and their gradients in the coefficients (2, 2K+1) and the start state, by the adjoint pass."""
-        dx0, states, j1, j2, partials, substeps = self._run(linear, x0)
-        lam, ubar = _adjoint(partials, substeps, self.step, states, self.theta_d, self.amplitude)
+        return self.gradient(self.record(linear, x0))
+
+    def gradient(self, run: Recording) -> CostGradient:
+        """J1, J2, J and their gradients at a recorded coefficient set, by the adjoint pass over ``run``."""
+        lam, ubar = _adjoint(run.partials, run.substeps, self.step, run.states, self.theta_d, self.amplitude)
         n_coef = self.basis.shape[1]
         # dJ/dc = basis' dJ/du per muscle, plus the start's dependence on u(0)
         d = (self.basis.T @ ubar.reshape(ubar.shape[0], -1)).reshape(n_coef, 2, N_COSTS).transpose(2, 1, 0)
-        d = d + (dx0.T @ lam).T.reshape(N_COSTS, 2, n_coef)
+        d = d + (run.start_jacobian.T @ lam).T.reshape(N_COSTS, 2, n_coef)
         mu = self.effort_weight
         return CostGradient(
-            effort=j1, tracking=j2, cost=mu * j1 + (1.0 - mu) * j2,
+            effort=run.effort, tracking=run.tracking, cost=run.cost,
             d_effort=d[0], d_tracking=d[1], gradient=mu * d[0] + (1.0 - mu) * d[1],
             d_effort_start=lam[:, 0].copy(), d_tracking_start=lam[:, 1].copy(),
-            gradient_start=mu * lam[:, 0] + (1.0 - mu) * lam[:, 1], end_state=states[-1].copy(),
+            gradient_start=mu * lam[:, 0] + (1.0 - mu) * lam[:, 1], end_state=run.states[-1].copy(),
         )
 
     def residual_jacobian(self, linear: np.ndarray, x0: np.ndarray | None = None,
@@ -136,13 +158,14 @@ class TaskDerivatives:
         grid, w the trapezoid weights over t_end (as ``Objective.residuals``); by the tangent pass.
         With ``start_columns`` (an explicit x0), six more columns dr/dx0 follow (per SI unit of each state).
         """
-        dx0, states, _, _, partials, substeps = self._run(linear, x0)
+        run = self.record(linear, x0)
+        dx0, states = run.start_jacobian, run.states
         if start_columns:
             if x0 is None:
                 raise ValueError("start_columns needs an explicit start state x0")
             dx0 = np.hstack([dx0, np.eye(6)])
         sens = np.empty((self.n_steps + 1, 3, dx0.shape[1]))
-        _tangent(partials, substeps, self.basis, self.step, np.ascontiguousarray(dx0), sens)
+        _tangent(run.partials, run.substeps, self.basis, self.step, np.ascontiguousarray(dx0), sens)
         effort, tracking = self.residual_weights
         r = np.concatenate([states[:, 2] * effort, states[:, 3] * effort, (states[:, 0] - self.theta_d) * tracking])
         R = np.concatenate([sens[:, 1] * effort[:, None], sens[:, 2] * effort[:, None], sens[:, 0] * tracking[:, None]])
@@ -150,9 +173,9 @@ class TaskDerivatives:
 
     def end_state_jacobian(self, linear: np.ndarray, x0: np.ndarray) -> EndStateJacobian:
         """x(t_end) from the explicit start x0 (6,) and its Jacobians in x0 and the coefficients (tangent pass)."""
-        dx0, states, _, _, partials, substeps = self._run(linear, x0)
-        n = dx0.shape[1]
+        run = self.record(linear, x0)
+        n = self.size
         S = np.zeros((6, n + 6))
         S[:, n:] = np.eye(6)
-        _tangent(partials, substeps, self.basis, self.step, S, np.empty((0, 3, n + 6)))
-        return EndStateJacobian(state=states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy())
+        _tangent(run.partials, run.substeps, self.basis, self.step, S, np.empty((0, 3, n + 6)))
+        return EndStateJacobian(state=run.states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy())

@@ -16,6 +16,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
+from finger_tap.optim.derivatives import Recording
 from finger_tap.optim.feasibility import project
 from finger_tap.optim.objective import Objective
 from finger_tap.optim.scaling import Scaling, gauss_newton_scaling
@@ -151,22 +152,22 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
         {"type": "ineq", "fun": lambda z: uL - lower + GL @ z, "jac": lambda z: GL},
         {"type": "ineq", "fun": lambda z: 1.0 - uH - GH @ z, "jac": lambda z: -GH},
     ]
-    # SLSQP asks for J, then (nearly always) for the gradient at the same point: one adjoint run gives both
-    last: dict[bytes, tuple[float, np.ndarray]] = {}
+    # SLSQP asks for J at every trial point of its line search and for the gradient only at the point it
+    # takes: the recording pass gives J, the adjoint pass over the same record the gradient when asked
+    last: dict[bytes, tuple[float, Recording]] = {}
 
-    def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
+    def record(z: np.ndarray) -> tuple[float, Recording]:
         key = z.tobytes()
         if key not in last:
             last.clear()
-            J, g = objective.cost_and_gradient(scaling.to_x(z))
-            last[key] = J, scaling.matrix.T @ g
+            last[key] = objective.recorded_cost(scaling.to_x(z))
         return last[key]
 
     def cost(z: np.ndarray) -> float:
-        return evaluate(z)[0]
+        return record(z)[0]
 
     def gradient(z: np.ndarray) -> np.ndarray:
-        return evaluate(z)[1]
+        return scaling.matrix.T @ objective.gradient(record(z)[1])
 
     def halt(intermediate_result) -> None:  # scipy passes the iterate; the clock decides
         if deadline is not None and time.perf_counter() >= deadline:

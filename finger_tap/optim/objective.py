@@ -21,7 +21,7 @@ import numpy as np
 
 from finger_tap.model import Plant, State
 from finger_tap.optim.batch import BatchSimulator
-from finger_tap.optim.derivatives import TaskDerivatives
+from finger_tap.optim.derivatives import Recording, TaskDerivatives
 from finger_tap.optim.task import Task
 
 
@@ -85,13 +85,22 @@ class Objective:
                                (states[:, :, 0] - sim.theta_d) * tracking], axis=1)
 
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """J(x) and its exact gradient dJ/dx (30,) (adjoint pass, about 3 simulations' time on one core).
+        """J(x) and its exact gradient dJ/dx (30,) (recording and adjoint passes, under 2 simulations' time).
 
         From the task's start the gradient includes that start's dependence on u(0).
         """
+        J, run = self.recorded_cost(x)
+        return J, self.gradient(run)
+
+    def recorded_cost(self, x: np.ndarray) -> tuple[float, Recording]:
+        """J(x) (30,) by the recording pass, whose record :meth:`gradient` turns into dJ/dx when asked."""
         self._count(x)
-        g = self.derivatives.cost_gradient(np.asarray(x, dtype=float).reshape(2, -1), self._x0)
-        return g.cost, g.gradient.ravel()
+        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), self._x0)
+        return run.cost, run
+
+    def gradient(self, run: Recording) -> np.ndarray:
+        """dJ/dx (30,) at a point :meth:`recorded_cost` recorded (the adjoint pass: no simulation)."""
+        return self.derivatives.gradient(run).gradient.ravel()
 
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals r(x) (m,) and their exact Jacobian (m, 30) (tangent pass, about 4 simulations' time)."""

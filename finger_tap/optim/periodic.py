@@ -109,29 +109,37 @@ class PeriodicObjective:
             x = self.period_map.derivatives.cost_gradient(linear, x).end_state
         return x
 
-    def _terms(self, x: np.ndarray):
+    def recorded_cost(self, x: np.ndarray) -> tuple[float, tuple | None]:
+        """J of the steady cycle of x (30,) (:data:`NO_CYCLE_COST` if it has none) and what :meth:`gradient`
+        needs: the cycle and the recording pass from its start."""
         try:
             found = self.cycle(x)
         except CycleError:
             self.failures += 1
-            return None, None
+            return NO_CYCLE_COST, None
         self.simulations += 1
-        g = self.derivatives.cost_gradient(np.asarray(x, dtype=float).reshape(2, -1), found.start)
-        if g.cost < self.best_cost:
-            self.best_cost, self.guess = g.cost, found.start
-        return found, g
+        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), found.start)
+        if run.cost < self.best_cost:
+            self.best_cost, self.guess = run.cost, found.start
+        return run.cost, (found, run)
+
+    def gradient(self, recorded: tuple | None) -> np.ndarray:
+        """dJ/dc (30,) at a point :meth:`recorded_cost` recorded, the cycle's start following the coefficients
+        (zero where there is no cycle)."""
+        if recorded is None:
+            return np.zeros(self.derivatives.size)
+        found, run = recorded
+        g = self.derivatives.gradient(run)
+        return g.gradient.ravel() + g.gradient_start @ found.start_sensitivity()
 
     def cost(self, x: np.ndarray) -> float:
         """J of the steady cycle of x (30,); :data:`NO_CYCLE_COST` if it has none."""
-        _, g = self._terms(x)
-        return NO_CYCLE_COST if g is None else g.cost
+        return self.recorded_cost(x)[0]
 
     def cost_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/dc (30,) with the cycle's start following the coefficients."""
-        found, g = self._terms(x)
-        if g is None:
-            return NO_CYCLE_COST, np.zeros(np.size(x))
-        return g.cost, g.gradient.ravel() + g.gradient_start @ found.start_sensitivity()
+        J, recorded = self.recorded_cost(x)
+        return J, self.gradient(recorded)
 
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (m,) of the steady cycle (J = r'r) and their Jacobian (m, 30), the start following."""
