@@ -24,6 +24,9 @@ def test_quick_study_end_to_end(tmp_path):
     assert res.returncode == 0, res.stderr
     assert time.perf_counter() - start < 300
     assert "[1/10] sweep 2 Hz" in res.stdout and "left" in res.stdout
+    # each part says how long it took (the study's wall time is a target: docs/OPTIMIZATION.md)
+    for part in ("Fourier cases: 10 solves in ", "parametrization comparison: ", "steady state: "):
+        assert any(line.startswith(part) and line.endswith(" s") for line in res.stdout.splitlines()), part
     doc = json.loads((tmp_path / "study.json").read_text())
     assert [r["frequency"] for r in doc["sweep"]] == [2.0, 4.0, 6.0, 7.0]
     two = doc["sweep"][0]

@@ -23,11 +23,9 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import get_num_threads
 from threadpoolctl import threadpool_limits
 
 from finger_tap.model import Excitation, Plant, State
@@ -36,7 +34,7 @@ from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, constrain
 from finger_tap.optim.floquet import Stability, stability
 from finger_tap.optim.local import LocalSearch
 from finger_tap.optim.objective import Cancelled
-from finger_tap.optim.solve import DISTINCT, Solution, SolveSettings, _twin, optimize
+from finger_tap.optim.solve import DISTINCT, Solution, SolveSettings, optimize, run_starts
 from finger_tap.optim.task import Task
 
 #: J reported for coefficients without a steady cycle (J of tapping optima is 1e-4 to 1): SLSQP's line search
@@ -58,6 +56,8 @@ class PeriodicSettings:
     sqp_iterations: int = 40  #: SLSQP iterations per round
     sqp_rounds: int = 4  #: rounds per start at most
     tolerance: float = 1e-4  #: a round improving J by less than this (relative) ends a start
+    #: after round k, a start whose J exceeds the leader's by race_margin / k is dropped (as in the transient solve)
+    race_margin: float = 0.5
 
     @classmethod
     def quick(cls) -> PeriodicSettings:
@@ -202,17 +202,7 @@ def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | 
         searches = _starts(plant, task, transient, s, cancel, say)
         if not searches:
             raise CycleError(f"no steady cycle at {task.frequency:g} Hz from any of the transient optima")
-        with ThreadPoolExecutor(max_workers=get_num_threads()) as pool:
-            while not all(search.done for search in searches):
-                running = [(k, search) for k, search in enumerate(searches) if not search.done]
-                for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):
-                    say(f"start {k + 1}/{len(searches)}: {summary}")
-                for k, search in running:  # a start in a better one's basin stops, as in optimize
-                    twin = None if search.done else _twin(search, [o for o in searches if o is not search], False)
-                    if twin is not None:
-                        search.stop()
-                        say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
-                            f"(J = {search.best_J:.6g}, {twin.best_J:.6g})")
+        run_starts(searches, race_margin=s.race_margin, say=say)
         best = min(searches, key=lambda search: search.best_J)
         order = task.fourier_order
         linear = repair(best.best_x.reshape(2, -1), order)

@@ -162,6 +162,48 @@ def _twin(search: LocalSearch, others: list[LocalSearch], frozen: bool) -> Local
     return None
 
 
+def run_starts(searches: list[LocalSearch], *, race_margin: float, base_starts: int = 0,
+               say: Callable[[str], None]) -> None:
+    """Advance the starts a round at a time until all are done, racing them after each round (:func:`race`).
+
+    The starts are independent between two races: their rounds run on as many cores as numba may
+    use (the compiled passes and SLSQP release the GIL; NUMBA_NUM_THREADS=1 makes a solve single-core,
+    as a population worker runs it), and each start's path is the same as run one after another.
+    """
+    with ThreadPoolExecutor(max_workers=get_num_threads()) as pool:
+        while not all(search.done for search in searches):
+            running = [(k, search) for k, search in enumerate(searches) if not search.done]
+            for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):
+                say(f"start {k + 1}/{len(searches)}: {summary}")
+            race(searches, race_margin=race_margin, base_starts=base_starts, say=say)
+
+
+def race(searches: list[LocalSearch], *, race_margin: float, base_starts: int, say: Callable[[str], None]) -> None:
+    """Drop the starts far behind, on the schedule's J (polish rounds cannot change it), with a margin that
+    narrows as rounds go by (after round k, ``race_margin`` / k above the leader); and a start in a better
+    start's basin (:func:`_twin`). The first ``base_starts`` (all if 0) race only against each other, as in
+    the smaller run they come from; further starts against every start."""
+    n_base = base_starts or len(searches)
+    base_leader = min(search.schedule_J for search in searches[:n_base])
+    leader = min(search.best_J for search in searches)
+    for k, search in enumerate(searches):
+        if search.done or search.polishing:
+            continue
+        margin = race_margin / search.rounds_run
+        if (search.schedule_J > (1.0 + margin) * base_leader if k < n_base
+                else search.best_J > (1.0 + margin) * leader):
+            search.stop()
+            say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
+            continue
+        # the base run's starts on their schedule's results, as the base run sees them
+        twin = _twin(search, [other for other in (searches[:n_base] if k < n_base else searches)
+                              if other is not search], frozen=k < n_base)
+        if twin is not None:
+            search.stop()
+            say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
+                f"(J = {search.best_J:.6g}, {twin.best_J:.6g})")
+
+
 class _Solve:
     """One run of the pipeline of the module docstring, stage by stage."""
 
@@ -215,47 +257,15 @@ class _Solve:
         return starts
 
     def local_stage(self, starts: list[np.ndarray]) -> list[LocalSearch]:
-        """Scaled SLSQP from each start, round by round, racing the starts (see :meth:`race`)."""
+        """Scaled SLSQP from each start, round by round, racing the starts (:func:`run_starts`)."""
         s = self.settings
         order = self.task.fourier_order
         constraints, check = constraint_matrix(order), constraint_matrix(order, FINE_FACTOR)
         searches = [LocalSearch(self.objective, x, constraints, check, iterations=s.sqp_iterations,
                                 rounds=s.sqp_rounds, tolerance=s.tolerance, polish=s.polish_rounds, index=k)
                     for k, x in enumerate(starts)]
-        # the starts are independent between two races: their rounds run on as many cores as numba may use
-        # (the compiled passes and SLSQP release the GIL; NUMBA_NUM_THREADS=1 makes a solve single-core, as a
-        # population worker runs it), and each start's path is the same as run one after another
-        with ThreadPoolExecutor(max_workers=get_num_threads()) as pool:
-            while not all(search.done for search in searches):
-                running = [(k, search) for k, search in enumerate(searches) if not search.done]
-                for (k, _), summary in zip(running, pool.map(lambda item: item[1].round(), running), strict=True):
-                    self.say(f"start {k + 1}/{len(searches)}: {summary}")
-                self.race(searches)
+        run_starts(searches, race_margin=s.race_margin, base_starts=s.base_starts, say=self.say)
         return searches
-
-    def race(self, searches: list[LocalSearch]) -> None:
-        """Drop the starts far behind, on the schedule's J (polish rounds cannot change it), with a margin that
-        narrows as rounds go by: the base run's starts only against each other, as in the base run; further
-        starts against every start."""
-        n_base = self.settings.base_starts or len(searches)
-        base_leader = min(search.schedule_J for search in searches[:n_base])
-        leader = min(search.best_J for search in searches)
-        for k, search in enumerate(searches):
-            if search.done or search.polishing:
-                continue
-            margin = self.settings.race_margin / search.rounds_run
-            if (search.schedule_J > (1.0 + margin) * base_leader if k < n_base
-                    else search.best_J > (1.0 + margin) * leader):
-                search.stop()
-                self.say(f"start {k + 1}/{len(searches)}: raced out at J = {search.best_J:.6g}")
-                continue
-            # the base run's starts on their schedule's results, as the base run sees them
-            twin = _twin(search, [other for other in (searches[:n_base] if k < n_base else searches)
-                                  if other is not search], frozen=k < n_base)
-            if twin is not None:
-                search.stop()
-                self.say(f"start {k + 1}/{len(searches)}: joins start {searches.index(twin) + 1}'s optimum "
-                         f"(J = {search.best_J:.6g}, {twin.best_J:.6g})")
 
     def solution(self, searches: list[LocalSearch]) -> Solution:
         """The best start's optimum, repaired onto [0, 1] (only a rare overshoot above 1 moves it), re-simulated."""

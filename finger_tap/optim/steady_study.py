@@ -133,6 +133,7 @@ def run_steady(plant: Plant, task: Task, plan: SteadyPlan, results: StudyResults
         part = results.steady = SteadyResults(plan.describe())
     elif part.records:
         say(f"steady state: resuming, {len(part.records)} frequencies already done")
+    start, solved = time.perf_counter(), 0
     while (frequency := plan.next_frequency(part.records)) is not None:
         case_task = task.replace(frequency=frequency, amplitude=plan.amplitude)
         below = [r for r in part.records if r.frequency < frequency]
@@ -150,4 +151,7 @@ def run_steady(plant: Plant, task: Task, plan: SteadyPlan, results: StudyResults
         say(f"    J = {record.J:.4g} (transient {record.transient_cost:.4g}, settles at {record.settled_cost:.4g}), "
             f"largest |multiplier| {record.largest_multiplier:.4f}, max u {record.max_u:.3f}, "
             f"{record.solve_seconds:.1f} s solve, {time.perf_counter() - tic:.1f} s in all")
+        solved += 1
+    if solved:
+        say(f"steady state: {solved} frequencies in {time.perf_counter() - start:.0f} s")
     return part

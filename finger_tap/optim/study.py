@@ -192,6 +192,7 @@ def run_cases(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callab
     if len(todo) < len(cases):
         say(f"resuming {path}: {len(cases) - len(todo)} of {len(cases)} cases already done")
     spent: list[float] = []
+    start = time.perf_counter()
     for k, case in enumerate(todo):
         done = len(cases) - len(todo) + k
         eta = f", about {_duration(np.mean(spent) * (len(todo) - k))} left" if spent else ""
@@ -203,6 +204,8 @@ def run_cases(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callab
         spent.append(time.perf_counter() - tic)
         say(f"    J = {record.J:.4g}, rms error {record.rms_error_deg:.2f} deg, "
             f"max u_ext {record.max_u_extensor:.3f}, {record.solve_seconds:.1f} s")
+    if todo:
+        say(f"Fourier cases: {len(todo)} solves in {time.perf_counter() - start:.0f} s")
     return results
 
 
