@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 from finger_tap.model import default_plant
-from finger_tap.optim import SolveSettings, default_task, optimize
+from finger_tap.optim import BatchSimulator, SolveSettings, default_task, optimize
+from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.study import StudyPlan, run_cases
 
 #: J of seeds 0, 1, 2 by the solver before exact gradients (main at 9730934, finite differences).
@@ -33,6 +34,23 @@ def _load() -> str:
     return f"{os.getloadavg()[0]:.2f}"
 
 
+def _reference_ms() -> float:
+    """Median ms of one 2 Hz simulation (3 cycles, one set): the machine's speed at the time.
+
+    On this shared 2-core VM the same solve took from 1.3 to 2.7 s within an hour at load 1
+    (docs/OPTIMIZATION.md); the load average does not show it, this figure does.
+    """
+    plant, task = default_plant(), default_task().replace(frequency=2.0)
+    simulator = BatchSimulator(plant, task)
+    guess = feedforward_guess(plant, task).linear[None]
+    times = []
+    for _ in range(40):
+        start = time.perf_counter()
+        simulator.costs(guess)
+        times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times)
+
+
 def solve(frequency: float, settings: SolveSettings | None = None, initial=None):
     return optimize(default_plant(), default_task().replace(frequency=frequency), settings=settings,
                     initial=initial)
@@ -41,14 +59,15 @@ def solve(frequency: float, settings: SolveSettings | None = None, initial=None)
 def per_frequency(frequencies=(2.0, 4.0, 6.0, 7.0), seeds=(0, 1, 2)) -> None:
     solve(2.0, SolveSettings.quick())  # JIT warm
     for f in frequencies:
-        load = _load()
+        load, reference = _load(), _reference_ms()
         runs = [solve(f, SolveSettings(seed=s)) for s in seeds]
         seconds = [r.solve_seconds for r in runs]
         change = [100 * (r.J / b - 1) for r, b in zip(runs, BEFORE[f], strict=True)]
         print(f"{f:g} Hz: median {statistics.median(seconds):.2f} s (runs {', '.join(f'{s:.2f}' for s in seconds)}) "
               f"[target <= 2 s]; J {', '.join(f'{r.J:.7g}' for r in runs)}, vs before "
               f"{', '.join(f'{c:+.3f} %' for c in change)} [target <= +0.1 %]; simulations "
-              f"{', '.join(str(r.simulations) for r in runs)}; load {load} -> {_load()}", flush=True)
+              f"{', '.join(str(r.simulations) for r in runs)}; load {load} -> {_load()}; one 2 Hz simulation "
+              f"{reference:.2f} ms before, {_reference_ms():.2f} ms after", flush=True)
 
 
 def _sweep_plan(settings: SolveSettings) -> StudyPlan:
