@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 
 import numpy as np
@@ -209,6 +210,25 @@ def test_excitation_stream_bytes_are_the_messages_rclpy_serializes():
     decoded, errors = stream.decode([(r, _info(k + 1)) for k, r in enumerate(raw)], lambda info: "/generator")
     assert errors == [] and np.array_equal([c.u for c in decoded], u)
     assert decoded[3] == Command("/generator", 4, tuple(u[3]))
+
+
+def test_rejected_messages_are_freed_when_the_batch_is(capfd):
+    """The decoded batch, rejections included, holds no reference cycle: its messages go as soon as the caller
+    drops it. A rejection kept its traceback, which held the decoding frame and so the whole batch until a full
+    garbage collection: under a 5 kHz flood of 80 kB arrays the simulator grew by 470 MB in 12 s (now flat)."""
+    stream = ExcitationStream()
+    huge = serialize_message(Float64MultiArray(data=[0.5] * 10_000))
+    batch = [(huge, _info(k + 1)) for k in range(20)] + [(serialize_message(_excitation(1.5, 0.2)), _info(21))]
+    gc.collect()
+    gc.disable()
+    try:
+        decoded, errors = stream.decode(batch, lambda info: "/g")
+        assert decoded == [] and len(errors) == 21
+        del decoded, errors, batch
+        unreachable = gc.collect()  # objects only a cycle kept alive
+    finally:
+        gc.enable()
+    assert unreachable == 0
 
 
 def _info(sequence: int) -> dict:

@@ -19,23 +19,18 @@ from finger_tap.commands.bringup import AGREEMENT_LIMIT
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 #: Resident memory a flood may add to the simulator, bytes: the polled queue holds 2000 messages
-#: (finger_tap.ros.qos.POLLED), 160 MB of 10000-value arrays, plus the middleware's own buffers.
+#: (finger_tap.ros.qos.POLLED), 160 MB of 10000-value arrays, plus the middleware's own buffers. Measured
+#: under the huge flood (24 December): +82 to +137 MB over 5 to 30 s, flat (it grew +288, +454, +625 MB
+#: before the rejections stopped keeping their batch alive: test_nodes_messages.py).
 MEMORY_BOUND = 300e6
-
 
 #: Share of a flood's messages that may never reach the simulator (sequence gaps: the transport, or the polled
 #: reader's bounded history, dropped them): 80 kB messages at 5 kHz (400 MB/s) lost 4-8.3 % in 4 runs on a quiet
 #: 2-core machine (margin 2.4x); the 52-byte kinds, below 5 %.
 NEVER_ARRIVED = {"huge": 0.2}
-#: Known failure (issue 11 stays open for it), measured on a quiet 2-core machine on 24 December.
-HUGE_FLOOD = pytest.mark.xfail(reason="80 kB messages at 5 kHz: the loop holds (0 held, 0 lost, motion within 0.11 deg "
-                               "of offline) but the simulator's memory grows with the flood's length: +288, +454, "
-                               "+625 MB after 5, 15, 30 s (the bound is 300 MB)", strict=False)
 
 
-
-@pytest.mark.parametrize("kind", ["short", "nan", "range", pytest.param("huge", marks=HUGE_FLOOD), "garbage",
-                                  "foreign"])
+@pytest.mark.parametrize("kind", ["short", "nan", "range", "huge", "garbage", "foreign"])
 def test_a_5khz_flood_of_bad_commands_leaves_the_loop_intact(loop, tmp_path, kind):
     group, observer = loop
     run = flood_run(group, observer, tmp_path, kind)

@@ -205,7 +205,9 @@ class ExcitationStream:
             try:
                 u = self._values(data)
             except MessageError as exc:
-                errors.append(exc)
+                # without its traceback: that holds this frame, whose `errors` holds the error, a cycle that
+                # kept every message of the batch (80 kB each in a flood of huge arrays) until a full collection
+                errors.append(exc.with_traceback(None))
                 continue
             if not isinstance(sequence, int) or sequence < 1:
                 errors.append(MessageError("no publication sequence number from the middleware"))
