@@ -3,8 +3,9 @@
 For each kind of test/fixtures/hostile.py on ``muscle_excitation`` (short, nan, range, huge,
 garbage, and valid commands from a foreign publisher) the simulator and the generator run at 6 Hz,
 real time, while the hostile node publishes at 5 kHz for ``FINGER_TAP_BENCH_FLOOD`` wall s
-(default 5): the scenario of test/test_reliability_ros.py (test/fixtures/flood.py), printed as
-figures. Issue 11's targets: rate within 1 % of 1000 Hz, no gap, live vs offline within 0.5 deg,
+(default 5; ``FINGER_TAP_BENCH_FLOOD_KINDS="huge nan"`` runs those kinds only): the scenario of
+test/test_reliability_ros.py (test/fixtures/flood.py), printed as figures.
+Issue 11's targets: rate within 1 % of 1000 Hz, no gap, live vs offline within 0.5 deg,
 memory bounded (the simulator's polled queue holds 2000 messages).
 
 ``python -m benchmarks bench_flood`` (or ``make bench``). Uses its own ROS_DOMAIN_ID, localhost discovery.
@@ -26,7 +27,7 @@ from fixtures.flood import flood_run
 from finger_tap.ros.observer import Observer
 from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
 
-KINDS = ("short", "nan", "range", "huge", "garbage", "foreign")
+KINDS = tuple(os.environ.get("FINGER_TAP_BENCH_FLOOD_KINDS", "short nan range huge garbage foreign").split())
 
 
 def main() -> None:
