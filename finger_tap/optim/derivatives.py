@@ -40,7 +40,7 @@ class CostGradient:
 
 
 @dataclass(frozen=True, eq=False)
-class Recording:
+class RecordingPass:
     """One recording pass at a coefficient set: J1, J2, the states and what the linear passes read.
 
     Made by :meth:`TaskDerivatives.record`; :meth:`TaskDerivatives.gradient` runs the adjoint
@@ -118,7 +118,7 @@ class TaskDerivatives:
         x0 = _static_start(self.packed, self.theta0, self.omega0, u0[0], u0[1])
         return x0, np.kron(start_sensitivity(self.packed, x0, u0[0], u0[1]), self.basis[0])
 
-    def record(self, linear: np.ndarray, x0: np.ndarray | None = None) -> Recording:
+    def record(self, linear: np.ndarray, x0: np.ndarray | None = None) -> RecordingPass:
         """One recording pass at coefficients (2, 2K+1) from x0 (6,) or the default start: J1, J2, J
         (the simulator's numbers) and what :meth:`gradient` needs."""
         u = self.excitations(linear)
@@ -129,13 +129,13 @@ class TaskDerivatives:
         states = np.empty((self.n_steps + 1, 6))
         j1, j2, partials, substeps = _record(self.packed, u, self.step, x0, self.theta_d, self.amplitude, states)
         mu = self.effort_weight
-        return Recording(j1, j2, mu * j1 + (1.0 - mu) * j2, dx0, states, partials, substeps)
+        return RecordingPass(j1, j2, mu * j1 + (1.0 - mu) * j2, dx0, states, partials, substeps)
 
     def cost_gradient(self, linear: np.ndarray, x0: np.ndarray | None = None) -> CostGradient:
         """J1, J2, J and their gradients in the coefficients (2, 2K+1) and the start state, by the adjoint pass."""
         return self.gradient(self.record(linear, x0))
 
-    def gradient(self, run: Recording) -> CostGradient:
+    def gradient(self, run: RecordingPass) -> CostGradient:
         """J1, J2, J and their gradients at a recorded coefficient set, by the adjoint pass over ``run``."""
         lam, ubar = _adjoint(run.partials, run.substeps, self.step, run.states, self.theta_d, self.amplitude)
         n_coef = self.basis.shape[1]

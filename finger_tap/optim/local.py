@@ -16,7 +16,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from finger_tap.optim.derivatives import Recording
+from finger_tap.optim.derivatives import RecordingPass
 from finger_tap.optim.feasibility import project
 from finger_tap.optim.objective import Objective
 from finger_tap.optim.scaling import Scaling, gauss_newton_scaling
@@ -154,9 +154,9 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
     ]
     # SLSQP asks for J at every trial point of its line search and for the gradient only at the point it
     # takes: the recording pass gives J, the adjoint pass over the same record the gradient when asked
-    last: dict[bytes, tuple[float, Recording]] = {}
+    last: dict[bytes, tuple[float, RecordingPass]] = {}
 
-    def record(z: np.ndarray) -> tuple[float, Recording]:
+    def record(z: np.ndarray) -> tuple[float, RecordingPass]:
         key = z.tobytes()
         if key not in last:
             last.clear()

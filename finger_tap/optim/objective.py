@@ -21,7 +21,7 @@ import numpy as np
 
 from finger_tap.model import Plant, State
 from finger_tap.optim.batch import BatchSimulator
-from finger_tap.optim.derivatives import Recording, TaskDerivatives
+from finger_tap.optim.derivatives import RecordingPass, TaskDerivatives
 from finger_tap.optim.task import Task
 
 
@@ -92,13 +92,13 @@ class Objective:
         J, run = self.recorded_cost(x)
         return J, self.gradient(run)
 
-    def recorded_cost(self, x: np.ndarray) -> tuple[float, Recording]:
+    def recorded_cost(self, x: np.ndarray) -> tuple[float, RecordingPass]:
         """J(x) (30,) by the recording pass, whose record :meth:`gradient` turns into dJ/dx when asked."""
         self._count(x)
         run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), self._x0)
         return run.cost, run
 
-    def gradient(self, run: Recording) -> np.ndarray:
+    def gradient(self, run: RecordingPass) -> np.ndarray:
         """dJ/dx (30,) at a point :meth:`recorded_cost` recorded (the adjoint pass: no simulation)."""
         return self.derivatives.gradient(run).gradient.ravel()
 
