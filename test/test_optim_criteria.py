@@ -5,7 +5,19 @@ import dataclasses
 import numpy as np
 import pytest
 
-from finger_tap.optim.criteria import j2_knee, j2_knee_estimate, max_tapping_frequency, tracking, unsaturated
+from finger_tap.optim.criteria import (
+    CRITERIA,
+    KNEE_LEVEL,
+    SATURATION,
+    TRACKING_FRACTION,
+    hinge_fit,
+    j2_knee,
+    j2_knee_estimate,
+    max_tapping_frequency,
+    saturated,
+    tracking,
+    unsaturated,
+)
 from finger_tap.optim.records import CaseRecord
 
 
@@ -96,3 +108,79 @@ def test_noise_and_a_dip_are_not_a_knee():
     dip = hinge_sweep(FREQUENCIES, 6.0, 0.4, 0.4)
     dip[3] = dataclasses.replace(dip[3], J2=0.8 * dip[3].J2)  # 3.5 Hz: the end of the flattest segment
     assert j2_knee(dip) is None
+
+
+def test_a_failure_ends_the_passing_run_even_where_later_frequencies_pass_again():
+    records = sweep([0.2, 1.0, 0.3], [0.1, 5.0, 0.1], [1e-4, 2e-4, 3e-4])
+    assert unsaturated(records) == 2.0 and tracking(records) == 2.0
+
+
+def test_the_thresholds_are_pinned_at_their_boundary():
+    """Saturated from SATURATION on; tracking passes up to exactly TRACKING_FRACTION of the amplitude."""
+    assert saturated(SATURATION) and not saturated(np.nextafter(SATURATION, 0.0))
+    bound = TRACKING_FRACTION * 0.31  # rad
+    at = np.degrees(bound)
+    while np.radians(at) > bound:  # the largest rms (deg) whose radians are within the bound
+        at = np.nextafter(at, 0.0)
+    while np.radians(np.nextafter(at, np.inf)) <= bound:
+        at = np.nextafter(at, np.inf)
+    assert tracking(sweep([0.1, 0.1], [0.1, at], [1e-4, 2e-4])) == 2.5
+    assert tracking(sweep([0.1, 0.1], [0.1, np.nextafter(at, np.inf)], [1e-4, 2e-4])) == 2.0
+
+
+def test_the_hinge_fits_standard_error_and_residual_variance_are_those_of_least_squares():
+    """Independent fact (Monte Carlo): with Gaussian noise of sigma on log10 J2 and the knee held, rss / dof is
+    unbiased for sigma^2 on n - 3 degrees of freedom, and slope_change_se^2 estimates the variance of
+    slope_change over noise draws; a knee chosen from the data costs one more degree of freedom."""
+    rng = np.random.default_rng(3)
+    f, sigma = FREQUENCIES, 0.05
+    truth = -4 + 0.25 * (f - 2) + 0.5 * np.maximum(0, f - 5.0)
+    fits = [hinge_fit(f, truth + rng.normal(0, sigma, f.size), 5.0) for _ in range(4000)]
+    assert {fit.dof for fit in fits} == {f.size - 3}
+    assert np.mean([fit.rss / fit.dof for fit in fits]) == pytest.approx(sigma ** 2, rel=0.04)
+    changes = np.array([fit.slope_change for fit in fits])
+    assert changes.mean() == pytest.approx(0.5, abs=0.01)
+    assert np.mean([fit.slope_change_se ** 2 for fit in fits]) == pytest.approx(changes.var(), rel=0.08)
+    assert hinge_fit(f, truth, 5.0, knee_fitted=True).dof == f.size - 4
+
+
+@pytest.mark.parametrize("knee", [2.51, 2.75, 6.99, 6.75])
+def test_a_knee_just_inside_the_knees_tried_is_found(knee):
+    """Knees are tried from the second sweep frequency to the last but one (2.5 to 7 Hz here); an exact hinge
+    anywhere strictly inside that range is found, at its own frequency."""
+    assert j2_knee(hinge_sweep(FREQUENCIES, knee, 0.25, 0.75)) == pytest.approx(knee, abs=1e-9)
+
+
+@pytest.mark.parametrize("knee", [2.5, 7.0])
+def test_a_knee_at_the_end_of_the_knees_tried_is_not_reported(knee):
+    """At the second or the last but one sweep frequency the knee's interval reaches the end of the knees tried:
+    the sweep cannot tell it from a knee beyond, so none is reported."""
+    assert j2_knee(hinge_sweep(FREQUENCIES, knee, 0.25, 0.75)) is None
+
+
+def test_a_straight_line_and_a_perfect_track_give_no_knee_and_no_error():
+    assert j2_knee(hinge_sweep(FREQUENCIES, 6.0, 0.4, 0.4)) is None  # exact: no slope change, no residual
+    perfect = hinge_sweep(FREQUENCIES, 6.0, 0.25, 0.75)
+    perfect[0] = dataclasses.replace(perfect[0], J2=0.0)  # J2 = 0 exactly: log10 floored, not -inf
+    assert j2_knee(perfect) in (None, *FREQUENCIES)
+
+
+def test_five_frequencies_are_the_fewest_with_a_knee():
+    five = hinge_sweep(np.array([2.0, 3.0, 4.0, 5.0, 6.0]), 4.0, 0.25, 0.75)
+    assert j2_knee(five) == 4.0
+    assert j2_knee(five[:4]) is None
+
+
+def test_the_knee_definition_states_its_interval_level():
+    definition = next(c.definition for c in CRITERIA if c.name == "j2_knee")
+    assert f"at {KNEE_LEVEL:g})" in definition and " 95% interval " in definition
+
+
+def test_the_knees_interval_covers_the_true_knee_at_its_stated_level():
+    """The 95 % interval (profile residuals against F(1, n - 4)) covers the true knee in 95 % of noise draws:
+    measured 95.25 % of 2000 (binomial sd 0.49 %); an F(2, n - 4) bound gives 93.1 %, a bound twice as loose
+    99.45 %."""
+    found = [k for k in knees(FREQUENCIES, 6.0, 0.25, 0.75, draws=2000) if k is not None]
+    assert len(found) >= 1900
+    covered = np.mean([k.low <= 6.0 <= k.high for k in found])
+    assert 1 - KNEE_LEVEL - 0.012 <= covered <= 1 - KNEE_LEVEL + 0.012
