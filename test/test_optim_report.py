@@ -137,3 +137,59 @@ def test_the_knee_claim_needs_frequencies_on_both_sides_of_saturation():
         r"J2 ([\d.]+) per Hz below 6.5 Hz, ([\d.]+) above.*knee of log10 J2 at ([\d.]+) Hz", finding).groups())
     assert below == pytest.approx(0.25, abs=0.01) and above == pytest.approx(0.75, abs=0.01)
     assert knee == pytest.approx(6.5, abs=0.1)
+
+
+def _at(value: float, inside: bool, upward: bool) -> float:
+    """``value`` itself (a closed end, inside) or the next float beyond it (outside; upward: above)."""
+    return value if inside else float(np.nextafter(value, np.inf if upward else -np.inf))
+
+
+@pytest.mark.parametrize(("end", "upward"), [(0.35, False), (0.7, True)])
+@pytest.mark.parametrize("inside", [True, False])
+def test_the_half_mass_claim_is_pinned_at_its_ends(end, upward, inside):
+    """max u_ext at half mass 0.35-0.7 of the full mass's: its ends agree, the next floats beyond them differ."""
+    full = study().cases["sweep"][0]
+    ratio = _at(end, inside, upward)
+    half = dataclasses.replace(full, mass_scale=0.5, max_u_extensor=ratio * full.max_u_extensor)
+    assert half.max_u_extensor / full.max_u_extensor == ratio  # the claim's own division gives the ratio back
+    assert verdict(report.claim_half_mass, study(mass_50=[half])) == (AGREES if inside else DIFFERS)
+
+
+@pytest.mark.parametrize(("end", "upward"), [(0.08, False), (0.16, True)])
+@pytest.mark.parametrize("inside", [True, False])
+def test_the_fibre_speed_claim_is_pinned_at_its_ends(end, upward, inside):
+    sweep = [dataclasses.replace(r, max_fiber_speed=_at(end, inside, upward)) for r in study().cases["sweep"]]
+    assert verdict(report.claim_fiber_speed, study(sweep=sweep)) == (AGREES if inside else DIFFERS)
+
+
+def test_the_two_hertz_claim_needs_more_than_twice_the_flexors_activation():
+    def at(ratio):
+        return [dataclasses.replace(r, mean_a_extensor=ratio * r.mean_a_flexor) for r in study().cases["sweep"]]
+    assert verdict(report.claim_two_hertz, study(sweep=at(2.0))) == DIFFERS
+    assert verdict(report.claim_two_hertz, study(sweep=at(float(np.nextafter(2.0, 3.0))))) == AGREES
+
+
+@pytest.mark.parametrize(("bandwidth", "attenuation", "expected"), [
+    (4.0 + 1e-9, 4.0, AGREES), (5.0 - 1e-9, 4.0, AGREES), (4.0, 4.0, DIFFERS), (5.0, 4.0, DIFFERS),
+    (4.5, 3.5 + 1e-9, AGREES), (4.5, 4.5 - 1e-9, AGREES), (4.5, 3.5, DIFFERS), (4.5, 4.5, DIFFERS),
+])
+def test_the_activation_claim_is_pinned_at_its_tolerances(bandwidth, attenuation, expected):
+    """Bandwidth within (strictly) 0.5 Hz of 4.5 Hz and attenuation within 0.5 dB of 4 dB."""
+    assert verdict(report.claim_activation_response, study(response=(bandwidth, attenuation))) == expected
+
+
+@pytest.mark.parametrize(("saturates_from", "expected"), [(5.5, DIFFERS), (6.0, AGREES), (7.0, AGREES),
+                                                          (7.5, DIFFERS)])
+def test_the_frequency_claims_are_pinned_at_their_ends(saturates_from, expected):
+    """Saturation first at 6 or 7 Hz agrees (the extensor claim's 6-7 Hz, both ends in), at 5.5 or 7.5 Hz not;
+    the last unsaturated frequency (one step below) must lie in 5.5-6.5 Hz, both ends in."""
+    sweep = rows(MAIN, saturates_from, hinge_j2(MAIN, saturates_from, 0.25, 0.75))
+    assert verdict(report.claim_extensor_saturates, study(sweep=sweep)) == expected
+    assert verdict(report.claim_maximum_frequency, study(sweep=sweep)) == expected
+
+
+@pytest.mark.parametrize(("fall", "expected"), [(report.TENSION_J2_FALL, AGREES),
+                                                (float(np.nextafter(report.TENSION_J2_FALL, 1.0)), DIFFERS)])
+def test_the_tension_claim_is_pinned_at_its_fall(fall, expected):
+    tension = tension_rows({35.0: 1.0, 50.0: 1.0, 70.0: fall})  # J2 at the highest tension: ``fall`` of the lowest's
+    assert verdict(report.claim_specific_tension, study(tension=tension)) == expected
