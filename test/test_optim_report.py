@@ -193,3 +193,37 @@ def test_the_frequency_claims_are_pinned_at_their_ends(saturates_from, expected)
 def test_the_tension_claim_is_pinned_at_its_fall(fall, expected):
     tension = tension_rows({35.0: 1.0, 50.0: 1.0, 70.0: fall})  # J2 at the highest tension: ``fall`` of the lowest's
     assert verdict(report.claim_specific_tension, study(tension=tension)) == expected
+
+
+def test_every_finding_reports_the_numbers_of_its_study():
+    """The findings' numbers, recomputed here from what the study was built with (not read back from the claims)."""
+    results = study()
+    found = {c.claim: c.finding for c in report.claims(results, PLANT)}
+    sweep = results.cases["sweep"]
+    two, half = sweep[0], results.cases["mass_50"][0]
+    assert found["2 Hz: extensor does most of the work, flexor nearly silent"] == (
+        f"rms error {two.rms_error_deg:.3f} deg; mean a_ext {two.mean_a_extensor:.4f} vs a_flex "
+        f"{two.mean_a_flexor:.4f} (x{two.mean_a_extensor / two.mean_a_flexor:.1f}); max u_flex {two.max_u_flexor:.3f}")
+    assert found["50 % mass and inertia at 2 Hz"] == (
+        f"rms error {half.rms_error_deg:.3f} vs {two.rms_error_deg:.3f} deg; max u_ext {half.max_u_extensor:.3f} vs "
+        f"{two.max_u_extensor:.3f} (x0.50); mean a_ext x1.00")
+    assert found["Activation dynamics: low-pass, -3 dB near 4.5 Hz, 4 dB (63 %) at 6 Hz"] == (
+        "c = 0.5, A = 0.5: 4.50 Hz, 4.00 dB (63%); other operating points: c=0.5 A=0.2: 6 Hz; c=0.3 A=0.5: 6 Hz")
+    speed = 0.1  # m/s, as rows() builds every record
+    assert found["Fibre shortening speed at about 6 Hz"] == (
+        f"max fibre speed 100 mm/s ({speed / PLANT.flexor.optimal_fiber_length:.2f} L_opt/s)")
+    top = results.cases["small_amplitude"][-1]
+    assert found["Small amplitude (25 %) reaches higher frequencies, activation dynamics the bottleneck"].endswith(
+        f"; at 10 Hz: rms {top.rms_error_deg:.2f} deg, max u flex 0.30, ext 1.00, mean a flex 0.020, ext 0.100")
+    assert found["Result depends on specific tension"].startswith(
+        "6 Hz, 35 N/cm^2: J2 0.02, rms 1.00 deg, max u_ext 0.90; 6 Hz, 50 N/cm^2: J2 0.015, rms 1.00 deg")
+    # the two lines meeting at the first saturated frequency (6.5 Hz), by least squares on their own basis
+    f = np.array([r.frequency for r in sweep])
+    y = np.log10([r.J2 for r in sweep])
+    (_, below, change), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(f), f - 6.5, np.maximum(0, f - 6.5)]), y,
+                                             rcond=None)
+    assert found["Tracking worsens faster beyond saturation"].startswith(
+        f"slope of log10 J2 {below:.3f} per Hz below 6.5 Hz, {below + change:.3f} above (change {change:.3f} +/- ")
+    assert found["Maximum tapping frequency"] == ("unsaturated_excitation: 6 Hz, tracking_error: >= 7.5 Hz, "
+                                                  "j2_knee: 6.5 Hz")
+    assert found["Extensor saturates (u_ext = 1)"] == "first sweep frequency with saturated max u_ext: 6.5 Hz"
