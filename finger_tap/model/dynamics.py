@@ -77,7 +77,7 @@ def derivatives_with_partials(theta, omega, a_f, a_e, l_f, l_e, u_f, u_e, p):
     The partials, entries 7 to 19: (dalpha/dtheta, dalpha/dl_f, dalpha/dl_e, da_f'/da_f, da_f'/du_f,
     da_e'/da_e, da_e'/du_e, dv_f/dtheta, dv_f/da_f, dv_f/dl_f, dv_e/dtheta, dv_e/da_e, dv_e/dl_e);
     the only other nonzero one is dtheta'/domega = 1. (Sharing the curves makes the recording pass of
-    :mod:`~finger_tap.model.sensitivity` cost 1.3 simulations instead of 2.1: docs/OPTIMIZATION.md.)
+    :mod:`~finger_tap.model.sensitivity` cost under one simulation instead of 2.1: docs/OPTIMIZATION.md.)
     """
     v_f, ft_f, stiff_f, da_f, tq_f, tl_f, ra_f, ru_f, vt_f, va_f, vl_f = _muscle_with_partials(
         theta, a_f, l_f, u_f, p, L.FLEXOR)

@@ -35,7 +35,7 @@ class Objective:
     Runs start from the task's start, or all from ``start`` (a re-plan from the state the
     finger is in), over the task's duration or a horizon [``start_time``, ``start_time`` +
     ``t_end``] of the motion (s). ``simulations`` counts forward runs: a batch of B costs B,
-    a gradient or a Jacobian one (its recording pass; it costs 2.7-4.3 simulations' time,
+    a gradient or a Jacobian one (its recording pass; it costs 1.7-3.5 simulations' time,
     docs/OPTIMIZATION.md).
     """
 
@@ -103,6 +103,6 @@ class Objective:
         return self.derivatives.gradient(run).gradient.ravel()
 
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals r(x) (m,) and their exact Jacobian (m, 30) (tangent pass, about 4 simulations' time)."""
+        """Residuals r(x) (m,) and their exact Jacobian (m, 30) (tangent pass, about 3.3 simulations' time)."""
         self._count(x)
         return self.derivatives.residual_jacobian(np.asarray(x, dtype=float).reshape(2, -1), self._x0)

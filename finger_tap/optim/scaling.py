@@ -41,7 +41,7 @@ class Scaling:
 
 
 def gauss_newton_scaling(objective: Objective, x: np.ndarray) -> Scaling:
-    """The scaling at x from the exact residual Jacobian (a tangent pass, about 4 simulations' time)."""
+    """The scaling at x from the exact residual Jacobian (a tangent pass, about 3.3 simulations' time)."""
     _, R = objective.residuals_and_jacobian(x)
     w, V = np.linalg.eigh(2.0 * R.T @ R)
     w = np.maximum(w, EIGENVALUE_FLOOR * max(w.max(), 1e-300))
