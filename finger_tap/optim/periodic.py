@@ -106,7 +106,7 @@ class PeriodicObjective:
         """The state after 20 periods of these coefficients from the last guess (an attracting cycle pulls it in)."""
         x = self.guess
         for _ in range(20):
-            x = self.period_map.derivatives.cost_gradient(linear, x).end_state
+            x = self.period_map.derivatives.record(linear, x).states[-1].copy()  # the end state, no adjoint
         return x
 
     def recorded_cost(self, x: np.ndarray) -> tuple[float, tuple | None]:
