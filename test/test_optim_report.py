@@ -10,7 +10,7 @@ from test_optim_criteria import record
 from finger_tap.model import default_plant
 from finger_tap.optim import report
 from finger_tap.optim.criteria import max_tapping_frequency
-from finger_tap.optim.records import ResponseSummary, StudyResults
+from finger_tap.optim.records import CaseRecord, ResponseSummary, StudyResults
 from finger_tap.optim.report import AGREES, DIFFERS, UNDETERMINED, higher_limit
 
 PLANT = default_plant()
@@ -227,3 +227,118 @@ def test_every_finding_reports_the_numbers_of_its_study():
     assert found["Maximum tapping frequency"] == ("unsaturated_excitation: 6 Hz, tracking_error: >= 7.5 Hz, "
                                                   "j2_knee: 6.5 Hz")
     assert found["Extensor saturates (u_ext = 1)"] == "first sweep frequency with saturated max u_ext: 6.5 Hz"
+
+
+@pytest.mark.parametrize(("saturates_from", "expected"), [(2.5, UNDETERMINED), (3.0, AGREES), (6.5, AGREES),
+                                                          (7.0, UNDETERMINED)])
+def test_the_knee_claim_is_decided_from_two_frequencies_on_each_side(saturates_from, expected):
+    """Saturation at 3 Hz leaves 2 and 2.5 Hz below, at 6.5 Hz 7 and 7.5 Hz above: enough; one fewer is not."""
+    sweep = rows(MAIN, saturates_from, hinge_j2(MAIN, saturates_from, 0.25, 0.75))
+    assert verdict(report.claim_tracking_knee, study(sweep=sweep)) == expected
+
+
+def test_the_tension_claim_pairs_the_lowest_and_highest_tension_of_each_frequency():
+    """J2 halves from the lowest to the highest tension within each of 5, 6 and 7 Hz; paired across frequencies
+    (one frequency's lowest tension with another's highest) it rises. 8 Hz has one tension: no pair."""
+    j2 = {5.0: {35.0: 0.1, 50.0: 0.05}, 6.0: {50.0: 1.0, 70.0: 0.5}, 7.0: {35.0: 0.2, 70.0: 0.1}, 8.0: {35.0: 1.0}}
+    tension = [record(frequency=f, amplitude=0.31, specific_tension=s, J2=j, rms_error_deg=1.0, max_u_extensor=0.9)
+               for f, by_tension in j2.items() for s, j in by_tension.items()]
+    assert verdict(report.claim_specific_tension, study(tension=tension)) == AGREES
+    assert verdict(report.claim_specific_tension, study(tension=tension[-1:])) == UNDETERMINED
+
+
+def _without(frequency):
+    return [r for r in study().cases["sweep"] if r.frequency != frequency]
+
+
+@pytest.mark.parametrize(("claim", "changes", "rows_left_out"), [
+    (report.claim_two_hertz, {"sweep": _without(2.0), "mass_50": study().cases["mass_50"]}, 2),  # half mass too
+    (report.claim_half_mass, {"mass_50": []}, 1),
+    (report.claim_half_mass, {"mass_50": [dataclasses.replace(study().cases["mass_50"][0], frequency=4.0)]}, 1),
+    (report.claim_fiber_speed, {"sweep": _without(6.0)}, 1),
+    (report.claim_small_amplitude, {"small": []}, 1),
+    (report.claim_specific_tension, {"tension": []}, 1),
+])
+def test_a_claim_without_its_cases_is_left_out_of_the_table(claim, changes, rows_left_out):
+    results = study(**changes)
+    assert claim(results, PLANT) is None
+    assert len(report.claims(results, PLANT)) == len(report.CLAIMS) - rows_left_out
+
+
+def test_the_half_mass_claim_compares_the_2_hz_cases():
+    """A half-mass case at another frequency listed first is not the one compared with the full mass at 2 Hz."""
+    half = study().cases["mass_50"][0]
+    other = dataclasses.replace(half, frequency=4.0, max_u_extensor=0.99)
+    assert verdict(report.claim_half_mass, study(mass_50=[other, half])) == AGREES
+
+
+def test_the_activation_claim_without_the_papers_operating_point_is_left_out():
+    results = study()
+    results.frequency_response = [p for p in results.frequency_response if (p.c, p.A) != (0.5, 0.5)]
+    assert report.claim_activation_response(results, PLANT) is None
+    results = study(response=(None, None))  # its -3 dB point beyond the frequencies tried
+    assert report.claim_activation_response(results, PLANT) is None
+
+
+def test_the_activation_claim_reads_the_papers_operating_point_wherever_it_is_listed():
+    """Neighbours on either side of c = 0.5, A = 0.5 listed first, each with a response that would differ."""
+    results = study()
+    paper = next(p for p in results.frequency_response if (p.c, p.A) == (0.5, 0.5))
+    neighbours = [ResponseSummary(c, a, (1.0,), (1.0,), (0.0,), 2.0, 9.0)
+                  for c, a in ((0.3, 0.5), (0.7, 0.5), (0.5, 0.2), (0.5, 0.8))]
+    results.frequency_response = [*neighbours, paper]
+    assert verdict(report.claim_activation_response, results) == AGREES
+
+
+def test_a_silent_flexor_at_2_hz_agrees():
+    """Mean flexor activation 0 (below any a_min, as an edited study.json may hold): the extensor does the work."""
+    sweep = [dataclasses.replace(r, mean_a_flexor=0.0) for r in study().cases["sweep"]]
+    assert verdict(report.claim_two_hertz, study(sweep=sweep)) == AGREES
+
+
+@pytest.mark.parametrize(("speed", "mm_s"), [(0.1004, "100"), (0.1006, "101")])
+def test_the_fibre_speed_finding_is_the_6_hz_case_in_mm_per_s(speed, mm_s):
+    """0.1004 m/s rounds to 100 mm/s and 0.1006 m/s to 101; the other frequencies' 0.5 m/s would differ."""
+    sweep = [dataclasses.replace(r, max_fiber_speed=speed if r.frequency == 6.0 else 0.5)
+             for r in study().cases["sweep"]]
+    claim = report.claim_fiber_speed(study(sweep=sweep), PLANT)
+    assert claim.finding.startswith(f"max fibre speed {mm_s} mm/s ") and claim.verdict == AGREES
+
+
+def _sections(text: str) -> dict[str, list[list[str]]]:
+    """A markdown text's '## ' headings -> the rows of the tables under each, split into cells (separators out)."""
+    found: dict[str, list[list[str]]] = {}
+    rows_of: list[list[str]] = []
+    for line in text.splitlines():
+        if line.startswith("## "):
+            rows_of = found.setdefault(line[3:], [])
+        elif line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows_of.append(cells if any(set(c) - {"-"} for c in cells) else ["---"] * len(cells))
+    return found
+
+
+def test_the_report_file_lays_out_the_study(tmp_path):
+    """REPORT.md read back as markdown: the plan, one table per group with cases, each cell its record's value."""
+    results = study(mass_50=[])
+    path = tmp_path / "REPORT.md"
+    report.write_report(results, PLANT, {"Fig. 1: tracking": "fig1.png"}, path)
+    text = path.read_text()
+    assert "\nPlan: sweep 2-7.5 Hz (12 frequencies), quick = False, seed 0.\n" in text
+    assert "![Fig. 1: tracking](fig1.png)" in text
+    found = _sections(text)
+    assert found["Claims of the paper against finger_tap"][2:] == [
+        [c.claim, c.paper, c.finding, c.rule, c.verdict] for c in report.claims(results, PLANT)]
+    limits = {row[0]: row[2:] for row in found["Maximum tapping frequency"][2:]}
+    assert limits["unsaturated_excitation"] == ["6", "8.5"] and limits["tracking_error"] == [">= 7.5", "8.5"]
+    assert [g for g in found if g.startswith("Cases: ")] == ["Cases: sweep", "Cases: small_amplitude",
+                                                             "Cases: specific_tension"]
+    for group in ("sweep", "small_amplitude", "specific_tension"):
+        header, separator, *cells = found[f"Cases: {group}"]
+        columns = list(CaseRecord.COLUMNS) + (["specific_tension"] if group == "specific_tension" else [])
+        assert header == columns and separator == ["---"] * len(columns)
+        assert len(cells) == len(results.cases[group])
+        for r, row in zip(results.cases[group], cells, strict=True):
+            assert [float(c) for c in row] == [pytest.approx(getattr(r, c), rel=5e-4, abs=1e-12) for c in columns]
+    assert found["Frequency response of activation dynamics"][2:] == [
+        ["0.5", "0.2", "6", "2"], ["0.5", "0.5", "4.5", "4"], ["0.3", "0.5", "6", "2"]]

@@ -159,10 +159,9 @@ def claim_two_hertz(results: StudyResults, plant: Plant) -> Claim | None:
 
 
 def claim_half_mass(results: StudyResults, plant: Plant) -> Claim | None:
-    r2 = results.at("sweep", 2.0)
-    if not results.cases["mass_50"] or r2 is None:
+    r2, m = results.at("sweep", 2.0), results.at("mass_50", 2.0)
+    if m is None or r2 is None:
         return None
-    m = results.cases["mass_50"][0]
     ratio = m.max_u_extensor / r2.max_u_extensor
     return Claim("50 % mass and inertia at 2 Hz", "tracking as good, excitations roughly half",
                  f"rms error {m.rms_error_deg:.3f} vs {r2.rms_error_deg:.3f} deg; max u_ext {m.max_u_extensor:.3f} "

@@ -51,9 +51,9 @@ def draw_figures(plant: Plant, task: Task, results: StudyResults, responses: lis
     figures.figure_force_surface(force_surface(plant), out / "fig6_force_length_velocity.png", fastest)
     names["Fig. 6: force-length-velocity surface (red: fastest shortening at 6 Hz)"] = \
         "fig6_force_length_velocity.png"
-    full = results.at("sweep", 2.0)
-    if full and results.cases["mass_50"]:
-        figures.figure_mass(plant, task, full, results.cases["mass_50"][0], out / "mass_sensitivity.png")
+    full, half = results.at("sweep", 2.0), results.at("mass_50", 2.0)
+    if full and half:
+        figures.figure_mass(plant, task, full, half, out / "mass_sensitivity.png")
         names["Mass sensitivity at 2 Hz"] = "mass_sensitivity.png"
     names.update(parametrization_report.draw(results, out))
     names.update(steady_report.draw(results, out))
