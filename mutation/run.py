@@ -7,7 +7,8 @@ stale compiled cache of its callers, and the fast tests need no compilation), ex
 modules in :data:`COMPILED`, whose mutants each compile into an empty cache. Operators that only
 make float arithmetic raise are left out (mutation/operators.toml says which and why); ``--sample
 N`` keeps a seeded random N of each module's mutants. The survivors, with their diffs, go to
-build/mutation/survivors.md; the counts are printed.
+build/mutation/<name>/survivors.md as each module ends, and all of the run's to build/mutation/survivors.md;
+the counts are printed.
 
     python mutation/run.py [--sample N] [--only muscle,criteria]
 """
@@ -140,7 +141,9 @@ def main() -> None:
         tested = sum(counts.values())
         score = counts["killed"] / tested if tested else float("nan")
         print(f"{name}: {tested} mutants, {dict(counts)}, score {score:.0%}", flush=True)
-        lines += [f"## {name} ({MODULES[name][0]}): {dict(counts)}\n", *survivors]
+        part = [f"## {name} ({MODULES[name][0]}): {dict(counts)}\n", *survivors]
+        (OUT / name / "survivors.md").write_text("\n".join(part))
+        lines += part
     (OUT / "survivors.md").write_text("\n".join(lines))
     print(f"survivors: {OUT / 'survivors.md'}")
 
