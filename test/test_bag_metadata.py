@@ -74,9 +74,9 @@ def test_the_default_offer_is_rmws_default_profile():
 
     # rmw's services default is its default profile: keep_last 10, reliable, volatile
     default, offer = QoSPresetProfiles.get_from_short_key("services_default"), QosOffer()
-    assert (offer.history, offer.depth, offer.reliability, offer.durability) == (
-        default.history.name.lower(), default.depth, default.reliability.name.lower(),
-        default.durability.name.lower())
+    assert (offer.history, offer.depth, offer.reliability, offer.durability, offer.avoid_ros_namespace_conventions
+            ) == (default.history.name.lower(), default.depth, default.reliability.name.lower(),
+                  default.durability.name.lower(), default.avoid_ros_namespace_conventions)
 
 
 def test_the_text_is_laid_out_as_ros2_bag_record_writes_it():
@@ -84,3 +84,9 @@ def test_the_text_is_laid_out_as_ros2_bag_record_writes_it():
     assert qos_profiles_yaml([QosOffer()]).startswith("- history: keep_last\n  depth: 10\n  reliability: reliable\n")
     assert summary().serialized().startswith("version: 9\nstorage_identifier: mcap\nduration:\n")
     assert summary().metadata_yaml().startswith("rosbag2_bagfile_information:\n  version: 9\n")
+
+
+def test_what_a_recording_lacks_is_one_line_of_custom_data():
+    """A flow mapping, topics sorted: one line under custom_data, as `ros2 bag info` lists each entry."""
+    node = summary(missing={"/joint_states": 3, "/clock": 1}).as_yaml_node()
+    assert node["custom_data"][MISSING_KEY] == "{/clock: 1, /joint_states: 3}"
