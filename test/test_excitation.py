@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from finger_tap.model import CoefficientError, Excitation, linear_to_paper, load_coefficients, paper_to_linear
+from finger_tap.model import CoefficientError, Excitation, State, linear_to_paper, load_coefficients, paper_to_linear
 from finger_tap.model.excitation import fourier_basis, save_coefficients
 
 RNG = np.random.default_rng(7)
@@ -130,3 +130,52 @@ def test_bad_files_are_rejected_with_the_field(tmp_path, text, message):
     with pytest.raises(CoefficientError) as info:
         load_coefficients(path, 7)
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize(("frequency", "accepted"), [(0.0, False), (1e-3, True), (100.0, True),
+                                                     (float(np.nextafter(100.0, 200.0)), False)])
+def test_the_frequency_is_in_0_to_100_hz_open_at_0(frequency, accepted):
+    exc = Excitation(frequency, _constant(0.5), _constant(0.5))
+    if accepted:
+        assert exc.validated(7) is exc
+    else:
+        with pytest.raises(CoefficientError, match=r"'frequency' must be a finite number in \(0, 100\] Hz"):
+            exc.validated(7)
+
+
+def test_an_excitation_whose_period_cannot_be_sampled_is_refused():
+    """5e-324 Hz: the samples' times overflow to inf and u to NaN, which must fail the bound check, not pass it."""
+    with pytest.raises(CoefficientError, match=r"'flexor' excitation must stay in \[0, 1\].*\[nan, nan\]"):
+        Excitation(5e-324, _constant(0.5), _constant(0.5)).validated(7)
+
+
+def test_the_bound_violation_is_the_largest_excursion_either_way():
+    """0.3 + 0.4 sin dips to -0.1; 0.9 + 0.2 sin peaks at 1.1 and 0.95 + 0.3 sin at 1.25 (4096 samples hit both)."""
+    def sine(mean, amplitude):  # paper form: A1 cos(w t + phi1) with phi1 = -pi / 2
+        c = _constant(mean)
+        c[1], c[8] = amplitude, -math.pi / 2
+        return c
+    assert Excitation(2.0, sine(0.3, 0.4), sine(0.5, 0.1)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(2.0, sine(0.5, 0.1), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(2.0, sine(0.9, 0.2), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(2.0, sine(0.95, 0.3), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.25, abs=1e-12)
+
+
+@pytest.mark.parametrize("end", ["low", "high"])
+def test_a_start_state_is_accepted_at_the_ends_of_its_ranges_and_not_beyond(tmp_path, end):
+    """Every state at the end of its STATE_RANGES reads back; the next float beyond any one is refused."""
+    from finger_tap.contract import STATE_NAMES
+    from finger_tap.model.excitation import read_coefficient_file
+    from finger_tap.model.state import STATE_RANGES
+
+    values = [low if end == "low" else high for low, high in STATE_RANGES]
+    exc = Excitation(2.0, _constant(0.5), _constant(0.5), 0.31)
+    path = tmp_path / "c.yaml"
+    save_coefficients(path, exc, start=State(np.array(values)))
+    assert read_coefficient_file(path, 7)[1].array.tolist() == values
+    for k, name in enumerate(STATE_NAMES):
+        beyond = list(values)
+        beyond[k] = float(np.nextafter(values[k], -np.inf if end == "low" else np.inf))
+        save_coefficients(path, exc, start=State(np.array(beyond)))
+        with pytest.raises(CoefficientError, match=f"'start.{name}' must be in"):
+            read_coefficient_file(path, 7)

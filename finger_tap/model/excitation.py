@@ -105,8 +105,10 @@ class Excitation:
         return fourier_basis(self.frequency, t, self.order) @ self.linear.T
 
     def bounds(self, samples: int = CHECK_SAMPLES) -> np.ndarray:
-        """(2, 2) array of [min, max] of each muscle's u over one period, on ``samples`` points."""
-        u = self.evaluate(np.arange(samples) / (samples * self.frequency))
+        """(2, 2) array of [min, max] of each muscle's u over one period, on ``samples`` points (NaN where the
+        period overflows a float's range, as at 5e-324 Hz)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self.evaluate(np.arange(samples) / (samples * self.frequency))
         return np.stack([u.min(axis=0), u.max(axis=0)], axis=1)
 
     def bound_violation(self, samples: int = CHECK_SAMPLES) -> float:
@@ -133,7 +135,7 @@ class Excitation:
         b = self.bounds()
         for i, name in enumerate(MUSCLES):
             lo, hi = b[i]
-            if lo < -BOUND_TOLERANCE or hi > 1.0 + BOUND_TOLERANCE:
+            if not (lo >= -BOUND_TOLERANCE and hi <= 1.0 + BOUND_TOLERANCE):  # NaN (no period to sample) fails
                 raise CoefficientError(
                     f"{source}: '{name}' excitation must stay in [0, 1] over the period, "
                     f"ranges over [{lo:.4g}, {hi:.4g}]"
