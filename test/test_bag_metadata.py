@@ -90,3 +90,22 @@ def test_what_a_recording_lacks_is_one_line_of_custom_data():
     """A flow mapping, topics sorted: one line under custom_data, as `ros2 bag info` lists each entry."""
     node = summary(missing={"/joint_states": 3, "/clock": 1}).as_yaml_node()
     assert node["custom_data"][MISSING_KEY] == "{/clock: 1, /joint_states: 3}"
+
+
+def test_a_publishers_profile_is_offered_in_rosbag2s_names():
+    """An rclpy profile as the graph reports it, every policy away from its default: rosbag2's lower-case names
+    ("keep_all", "best_effort", "transient_local", "manual_by_topic"), durations to the ns."""
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=7, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL, deadline=Duration(seconds=1, nanoseconds=5),
+                         lifespan=Duration(seconds=2), liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                         liveliness_lease_duration=Duration(nanoseconds=3_000_000_007),
+                         avoid_ros_namespace_conventions=True)
+    assert QosOffer.of(profile) == QosOffer("keep_all", 7, "best_effort", "transient_local", 1_000_000_005,
+                                            2_000_000_000, "manual_by_topic", 3_000_000_007, True)
+    assert QosOffer.of(QoSProfile(depth=10, liveliness=LivelinessPolicy.AUTOMATIC,
+                                  deadline=Duration(nanoseconds=RMW_DURATION_INFINITE),
+                                  lifespan=Duration(nanoseconds=RMW_DURATION_INFINITE),
+                                  liveliness_lease_duration=Duration(nanoseconds=RMW_DURATION_INFINITE))) == QosOffer()

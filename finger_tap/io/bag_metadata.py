@@ -46,6 +46,19 @@ class QosOffer:
     liveliness_lease_duration: int = INFINITE_NS
     avoid_ros_namespace_conventions: bool = False
 
+    @classmethod
+    def of(cls, profile: Any) -> QosOffer:
+        """The offer of a publisher's QoS profile as the ROS graph reports it (an rclpy ``QoSProfile``: its
+        policies are enums, named as rosbag2 names them in lower case, its durations rclpy Durations)."""
+        return cls(
+            history=profile.history.name.lower(), depth=int(profile.depth),
+            reliability=profile.reliability.name.lower(), durability=profile.durability.name.lower(),
+            deadline=profile.deadline.nanoseconds, lifespan=profile.lifespan.nanoseconds,
+            liveliness=profile.liveliness.name.lower(),
+            liveliness_lease_duration=profile.liveliness_lease_duration.nanoseconds,
+            avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+        )
+
     def as_yaml_node(self) -> dict[str, Any]:
         """The mapping rosbag2 serializes (durations as {sec, nsec})."""
         node: dict[str, Any] = {}

@@ -67,18 +67,6 @@ DRAIN_IDLE = 4
 DISK_FULL_STATUS = 1
 
 
-def offer_from_qos(profile: QoSProfile) -> QosOffer:
-    """A publisher's offered QoS in rosbag2's terms."""
-    return QosOffer(
-        history=profile.history.name.lower(), depth=int(profile.depth),
-        reliability=profile.reliability.name.lower(), durability=profile.durability.name.lower(),
-        deadline=profile.deadline.nanoseconds, lifespan=profile.lifespan.nanoseconds,
-        liveliness=profile.liveliness.name.lower(),
-        liveliness_lease_duration=profile.liveliness_lease_duration.nanoseconds,
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
 def adapted(offers: Sequence[QoSProfile]) -> tuple[bool, bool]:
     """(reliable, transient-local) request compatible with every offer: each only if all offer it."""
     return (all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers),
@@ -193,7 +181,7 @@ class Recorder(Node):
     def _register(self, topic: str) -> None:
         """Create the file's channel of ``topic`` with the offers of its publishers, at its first message."""
         infos = self.get_publishers_info_by_topic(topic)
-        self.bag.add_topic(topic, self._subscribed[topic][0], [offer_from_qos(i.qos_profile) for i in infos],
+        self.bag.add_topic(topic, self._subscribed[topic][0], [QosOffer.of(i.qos_profile) for i in infos],
                            str(infos[0].topic_type_hash) if infos else "")
 
     def take_all(self) -> int:
