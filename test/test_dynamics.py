@@ -103,3 +103,33 @@ def test_stiff_states_are_substepped_not_diverging():
     fine = simulate(P.replace(**{"simulation.time_step": 2.5e-5}), exc, start, 0.3, dt_out=1e-3)
     assert np.all(np.isfinite(coarse.theta))
     assert np.abs(coarse.theta - fine.theta).max() < 1e-4
+
+
+def test_the_substeps_interpolation_is_exact_for_quadratics_and_its_weights_are_its_slopes():
+    """A stiff step's excitation between its start, middle and end samples: the quadratic through them, exact for
+    any quadratic in time; its weights are the Lagrange basis (the slopes of the interpolant in each sample)."""
+    from finger_tap.model.dynamics import _quadratic, quadratic_weights
+
+    rng = np.random.default_rng(11)
+    for c0, c1, c2 in rng.normal(size=(5, 3)):
+        def u(s, c0=c0, c1=c1, c2=c2):
+            return c0 + c1 * s + c2 * s * s
+        for s in (0.0, 0.13, 0.5, 0.77, 1.0):
+            assert _quadratic(u(0.0), u(0.5), u(1.0), s) == pytest.approx(u(s), abs=1e-13)
+    for s in (0.0, 0.13, 0.5, 0.77, 1.0):
+        weights = quadratic_weights(s)
+        assert weights == pytest.approx([_quadratic(1.0, 0.0, 0.0, s), _quadratic(0.0, 1.0, 0.0, s),
+                                         _quadratic(0.0, 0.0, 1.0, s)], abs=1e-15)
+        assert sum(weights) == pytest.approx(1.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("m", [2, 3, 7])
+def test_substeps_tile_the_step(m):
+    """m equal substeps: each starts where the last ended, from 0 to 1, with its middle halfway."""
+    from finger_tap.model.dynamics import substep_fractions
+
+    fractions = [substep_fractions(i, m) for i in range(m)]
+    assert fractions[0][0] == 0.0 and fractions[-1][2] == 1.0
+    for (s0, sm, s1), following in zip(fractions, fractions[1:] + [(1.0,)], strict=True):
+        assert s1 - s0 == pytest.approx(1.0 / m, abs=1e-15) and sm == pytest.approx((s0 + s1) / 2, abs=1e-15)
+        assert s1 == pytest.approx(following[0], abs=1e-15)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from finger_tap.model import CoefficientError, Excitation, State, linear_to_paper, load_coefficients, paper_to_linear
 from finger_tap.model.excitation import fourier_basis, save_coefficients
@@ -110,6 +111,9 @@ def test_file_round_trip(tmp_path):
     assert back.frequency == 4.5 and back.amplitude == 0.31
     np.testing.assert_array_equal(back.flexor, exc.flexor)
     np.testing.assert_array_equal(back.extensor, exc.extensor)
+    assert yaml.safe_load(path.read_text())["metrics"] == {"J": 0.01, "starts": 4}
+    save_coefficients(path, exc)
+    assert "metrics" not in yaml.safe_load(path.read_text())
 
 
 @pytest.mark.parametrize(
