@@ -130,6 +130,6 @@ def test_substeps_tile_the_step(m):
 
     fractions = [substep_fractions(i, m) for i in range(m)]
     assert fractions[0][0] == 0.0 and fractions[-1][2] == 1.0
-    for (s0, sm, s1), following in zip(fractions, fractions[1:] + [(1.0,)], strict=True):
+    for (s0, sm, s1), following in zip(fractions, [*fractions[1:], (1.0,)], strict=True):
         assert s1 - s0 == pytest.approx(1.0 / m, abs=1e-15) and sm == pytest.approx((s0 + s1) / 2, abs=1e-15)
         assert s1 == pytest.approx(following[0], abs=1e-15)
