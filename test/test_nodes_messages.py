@@ -13,7 +13,7 @@ from std_msgs.msg import Float64MultiArray
 
 from finger_tap.loop.playback import Playback
 from finger_tap.loop.stepper import Command
-from finger_tap.model import State, load_coefficients
+from finger_tap.model import Excitation, State, load_coefficients
 from finger_tap.ros.messages import (
     ExcitationStream,
     MessageError,
@@ -345,3 +345,142 @@ def test_messages_missing_from_a_publishers_sequence_are_counted_valid_or_not():
     many = [(bad, {"publication_sequence_number": 5, "publisher_gid": {"data": b"x" + bytes([k])}}) for k in range(100)]
     stream.decode(many, lambda info: "")  # at most MAX_PUBLISHERS tallied: memory bounded
     assert len(stream._tally) == ExcitationStream.MAX_PUBLISHERS and stream.never_arrived == 4
+
+
+def _nudged(value: float, outward: float) -> float:
+    """The next float beyond ``value`` in the direction of ``outward``."""
+    return float(np.nextafter(value, math.copysign(math.inf, outward)))
+
+
+@pytest.mark.parametrize("muscle", [0, 1])
+@pytest.mark.parametrize(("end", "outward"), [(0.0, -1.0), (1.0, 1.0)])
+def test_an_excitation_is_accepted_at_0_and_1_and_not_a_float_beyond(muscle, end, outward):
+    u = [0.5, 0.5]
+    u[muscle] = end
+    assert decode_excitation(_excitation(*u)) == tuple(u)
+    assert ExcitationStream()._values(serialize_message(_excitation(*u))) == tuple(u)
+    u[muscle] = _nudged(end, outward)
+    with pytest.raises(MessageError, match=r"outside \[0, 1\]"):
+        decode_excitation(_excitation(*u))
+
+
+@pytest.mark.parametrize(("amplitude", "accepted"), [(0.0, False), (1e-3, True), (math.pi / 2, True),
+                                                     (_nudged(math.pi / 2, 1.0), False)])
+def test_a_sets_amplitude_is_in_0_to_pi_over_2_open_at_0(amplitude, accepted):
+    msg = coefficients_message(load_coefficients(COEFFICIENTS))
+    msg.data[1] = amplitude
+    if accepted:
+        assert decode_coefficients(msg, 7).excitation.amplitude == amplitude
+    else:
+        with pytest.raises(MessageError, match=r"amplitude .* rad outside \(0, pi/2\]"):
+            decode_coefficients(msg, 7)
+
+
+def test_the_largest_messages_of_order_50_decode_and_one_value_more_than_any_is_refused():
+    """An order-50 set (101 coefficients a muscle) with its start and boundary, and a schedule entry of it with its
+    start: the longest messages there are. The bound, 218 values, is every header's length plus 2 x 101."""
+    c = np.zeros(101)
+    c[0] = 1.0  # u = 0.5
+    exc = Excitation(6.0, c, c.copy(), 0.31)
+    state = State.of(0.01, 11.0, (0.02, 0.3), (0.17, 0.18))
+    coefficients = coefficients_message(exc, state, 5 * 10**9)
+    assert len(coefficients.data) == 2 + 6 + 2 + 202 and decode_coefficients(coefficients).excitation.order == 50
+    schedule = schedule_message(Playback(exc, 5 * 10**9, 10**9, 1_000_000, 1, state))
+    assert len(schedule.data) == 6 + 2 + 6 + 202 and decode_schedule(schedule).excitation.order == 50
+    with pytest.raises(MessageError, match="219 values, more than the 218 of any finger_tap message"):
+        decode_coefficients(Float64MultiArray(data=[0.5] * 219))
+    with pytest.raises(MessageError) as within:  # 218 values are checked for what they are
+        decode_coefficients(Float64MultiArray(data=[0.5] * 218))
+    assert "more than" not in str(within.value)
+
+
+def test_a_hand_typed_length_that_only_one_header_fits_is_decoded_and_others_are_not():
+    """Without a layout: 2 + 2 (2K + 1) values are a set, 8 + 2 (2K + 1) one with its start; 17 values fit neither
+    (15 after 2 values, 9 after 8: odd), nor 11 or 5 (no 2K + 1 >= 3 a muscle)."""
+    c = [1.0, 0.1, 0.2]  # order 1
+    exc = Excitation(6.0, np.array(c), np.array(c), 0.31)
+    assert decode_coefficients(Float64MultiArray(data=list(coefficients_message(exc).data))).excitation.order == 1
+    for size in (17, 11, 5):
+        with pytest.raises(MessageError, match=f"{size} values: not a coefficient set"):
+            decode_coefficients(Float64MultiArray(data=[6.0, 0.31] + [0.1] * (size - 2)))
+
+
+@pytest.mark.parametrize("dims", [[("muscle", 2)], [("joint", 2), ("paper_coefficient", 15)],
+                                  [("muscle", 3), ("paper_coefficient", 15)],
+                                  [("muscle", 2), ("paper_coefficient", 15), ("extra", 1)]])
+def test_a_coefficient_layout_other_than_muscle_by_paper_coefficient_is_refused(dims):
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = coefficients_message(load_coefficients(COEFFICIENTS))
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=0) for label, size in dims]
+    with pytest.raises(MessageError, match="does not fit"):
+        decode_coefficients(msg, 7)
+
+
+def test_a_schedule_needs_its_layout_and_a_first_sequence_of_at_least_1():
+    exc = load_coefficients(COEFFICIENTS)
+    msg = schedule_message(Playback(exc, 5 * 10**9, 10**9, 1_000_000, 1))
+    msg.layout.dim[1].label = "coefficient"
+    with pytest.raises(MessageError, match="not an excitation_schedule layout"):
+        decode_schedule(msg)
+    msg = schedule_message(Playback(exc, 5 * 10**9, 10**9, 1_000_000, 1))
+    msg.data[3] = 0.0  # first_sequence: sequence numbers start at 1
+    with pytest.raises(MessageError, match="whole non-negative times and counts"):
+        decode_schedule(msg)
+
+
+def test_an_external_torque_is_accepted_at_its_limit_and_needs_a_stamp_at_or_after_0():
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    for torque in (-10.0, 10.0):
+        assert decode_torque(torque_message(torque))[1] == torque
+        with pytest.raises(MessageError, match=r"in \[-10, 10\] N m"):
+            decode_torque(torque_message(_nudged(torque, torque)))
+    msg = torque_message(0.01)
+    msg.header.stamp.sec = -1
+    with pytest.raises(MessageError, match="is not a time"):
+        decode_torque(msg)
+
+
+def _big_endian_array(labels: list[str], values: list[float]) -> bytes:
+    """A Float64MultiArray in big-endian CDR (encapsulation 0x0000), written out field by field."""
+    import struct
+
+    body = bytearray(struct.pack(">I", len(labels)))
+    for label in labels:
+        text = label.encode() + b"\0"
+        body += b"\0" * (-len(body) % 4) + struct.pack(">I", len(text)) + text
+        body += b"\0" * (-len(body) % 4) + struct.pack(">II", 2, 2)  # size, stride
+    body += b"\0" * (-len(body) % 4) + struct.pack(">II", 0, len(values))  # data_offset, count
+    body += b"\0" * (-len(body) % 8) + struct.pack(f">{len(values)}d", *values)
+    return b"\x00\x00\x00\x00" + bytes(body)
+
+
+@pytest.mark.parametrize("label", ["", "m", "mu", "muscle", "muscle_x"])
+@pytest.mark.parametrize("count", [1, 2, 3])
+def test_whole_cdr_arrays_parse_in_either_byte_order_and_one_byte_short_do_not(label, count):
+    """The walk checks each field's alignment (4 for counts, 8 for the doubles, from after the 4-byte header):
+    labels of every length mod 4 move the doubles' padding."""
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = Float64MultiArray(data=[0.5] * count)
+    msg.layout.dim = [MultiArrayDimension(label=label, size=2, stride=2)]
+    little, big = serialize_message(msg), _big_endian_array([label], [0.5] * count)
+    assert len(little) == len(big)
+    for raw in (little, big):
+        assert _float64_array_parses(raw) and not _float64_array_parses(raw[:-1])
+
+
+def test_a_stamp_going_backwards_is_told_in_seconds():
+    order = StampOrder()
+    order.check(10_000_000_000)
+    with pytest.raises(MessageError, match=r"stamp 9\.000000 s went backwards \(last 10\.000000 s\)"):
+        order.check(9_000_000_000)
+
+
+def test_a_publishers_first_message_is_sequence_1():
+    """Sequence numbers start at 1: a publisher seen at 1 and 3 never delivered 2."""
+    stream = ExcitationStream()
+    good = serialize_message(_excitation(0.1, 0.2))
+    commands, errors = stream.decode([(good, _info(1)), (good, _info(3))], lambda info: "")
+    assert [c.sequence for c in commands] == [1, 3] and errors == [] and stream.never_arrived == 1

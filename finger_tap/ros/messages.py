@@ -475,7 +475,8 @@ def _float64_array_parses(data: bytes) -> bool:
         if 12 * dims > len(body):  # each dimension takes at least 12 bytes
             return False
         for _ in range(dims):
-            pos += uint32()  # label, with its NUL
+            length = uint32()  # read first: `pos += uint32()` would add the length to pos from before its prefix
+            pos += length  # the label, with its NUL
             uint32(), uint32()  # size, stride
         uint32()  # data_offset
         count = uint32()
