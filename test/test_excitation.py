@@ -116,6 +116,15 @@ def test_file_round_trip(tmp_path):
     assert "metrics" not in yaml.safe_load(path.read_text())
 
 
+def test_a_coefficient_file_is_laid_out_for_a_reader(tmp_path):
+    """The keys in the order a person reads them: what the set is, its coefficients, then where and how it came."""
+    path = tmp_path / "c.yaml"
+    exc = Excitation(4.5, _constant(0.5), _constant(0.6), 0.31)
+    save_coefficients(path, exc, {"J": 0.01}, State.of(0.0, 0.0, (0.5, 0.5), (0.17, 0.17)))
+    assert list(yaml.safe_load(path.read_text())) == ["frequency", "amplitude", "flexor", "extensor", "start",
+                                                      "metrics"]
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
