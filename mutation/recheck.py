@@ -35,6 +35,8 @@ def main() -> None:
     if args.name not in COMPILED:
         env["NUMBA_DISABLE_JIT"] = "1"
     command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *MODULES[args.name][1]]
+    if subprocess.run(command, cwd=tree, env=env, capture_output=True).returncode:
+        sys.exit(f"the tests fail in {tree} before any mutant: fix them first")
     alive = []
     for title, diff in survivors:
         if subprocess.run(["patch", "-p1", "-s", "--dry-run"], input=diff, text=True, cwd=tree,

@@ -107,8 +107,11 @@ class Excitation:
     def bounds(self, samples: int = CHECK_SAMPLES) -> np.ndarray:
         """(2, 2) array of [min, max] of each muscle's u over one period, on ``samples`` points (NaN where the
         period overflows a float's range, as at 5e-324 Hz)."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            u = self.evaluate(np.arange(samples) / (samples * self.frequency))
+        with np.errstate(over="ignore"):
+            t = np.arange(samples) / (samples * self.frequency)
+        if not np.all(np.isfinite(t)):
+            return np.full((2, 2), np.nan)
+        u = self.evaluate(t)
         return np.stack([u.min(axis=0), u.max(axis=0)], axis=1)
 
     def bound_violation(self, samples: int = CHECK_SAMPLES) -> float:
