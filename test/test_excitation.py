@@ -192,3 +192,44 @@ def test_a_start_state_is_accepted_at_the_ends_of_its_ranges_and_not_beyond(tmp_
         save_coefficients(path, exc, start=State(np.array(beyond)))
         with pytest.raises(CoefficientError, match=f"'start.{name}' must be in"):
             read_coefficient_file(path, 7)
+
+
+@pytest.mark.parametrize(("flexor", "extensor", "order", "message"), [
+    (np.eye(1, 15), None, None, "'flexor' must have an odd number"),  # u = 0.5 as one row of 15: not a series
+    (_constant(0.5)[:13], None, 7, "'flexor' must have 15 coefficients, got 13"),  # order 6 given for 7
+    (np.append(_constant(0.5), [0.0, 0.0]), None, 7, "'flexor' must have 15 coefficients, got 17"),
+    (_constant(0.5)[:13], _constant(0.5), None, "'flexor' and 'extensor' must have the same number"),
+    (_constant(0.5), _constant(0.5)[:13], None, "'flexor' and 'extensor' must have the same number"),
+])
+def test_coefficient_counts_that_do_not_match_are_refused(flexor, extensor, order, message):
+    exc = Excitation(2.0, flexor, _constant(0.5) if extensor is None else extensor)
+    with pytest.raises(CoefficientError) as info:
+        exc.validated(order)
+    assert message in str(info.value)
+
+
+def test_the_order_is_a_whole_number():
+    assert type(Excitation(2.0, _constant(0.5), _constant(0.5)).order) is int
+
+
+@pytest.mark.parametrize(("start", "got"), [
+    ("{theta: 0.0, omega: 0.0, a_flexor: 0.5, a_extensor: 0.5, lce_flexor: 0.17}",
+     "got ['a_extensor', 'a_flexor', 'lce_flexor', 'omega', 'theta']"),  # one missing
+    ("{theta: 0.0, omega: 0.0, a_flexor: 0.5, a_extensor: 0.5, lce_flexor: 0.17, lce_extensor: 0.17, phase: 1}",
+     "got ['a_extensor', 'a_flexor', 'lce_extensor', 'lce_flexor', 'omega', 'phase', 'theta']"),  # one too many
+    ("[theta, omega, a_flexor, a_extensor, lce_flexor, lce_extensor]",
+     "got ['theta', 'omega', 'a_flexor', 'a_extensor', 'lce_flexor', 'lce_extensor']"),  # the names, no values
+])
+def test_a_start_state_names_each_state_once(tmp_path, start, got):
+    path = tmp_path / "c.yaml"
+    path.write_text(f"frequency: 2\nflexor: [1, 0, 0]\nextensor: [1, 0, 0]\nstart: {start}\n")
+    with pytest.raises(CoefficientError, match="'start' must map each of theta, omega") as info:
+        load_coefficients(path)
+    assert str(info.value).endswith(got)
+
+
+def test_the_first_unknown_key_is_named(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("frequency: 2\nflexor: [1, 0, 0]\nextensor: [1, 0, 0]\nzeta: 1\nphase: 3\n")
+    with pytest.raises(CoefficientError, match="unknown key 'phase'"):
+        load_coefficients(path)
