@@ -57,6 +57,9 @@ def main() -> None:
         if not killed:
             alive.append(title)
         print(f"{'killed' if killed else 'ALIVE'}: {title}", flush=True)
+        if not killed:
+            print("\n".join(f"    {line}" for line in diff.splitlines()
+                            if line[:1] in "+-" and not line.startswith(("+++", "---"))), flush=True)
     print(f"{len(survivors)} survivors, {len(alive)} alive against today's tests")
 
 
