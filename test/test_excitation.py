@@ -162,16 +162,18 @@ def test_an_excitation_whose_period_cannot_be_sampled_is_refused():
         Excitation(5e-324, _constant(0.5), _constant(0.5)).validated(7)
 
 
-def test_the_bound_violation_is_the_largest_excursion_either_way():
-    """0.3 + 0.4 sin dips to -0.1; 0.9 + 0.2 sin peaks at 1.1 and 0.95 + 0.3 sin at 1.25 (4096 samples hit both)."""
+@pytest.mark.parametrize("f", [0.7, 2.0, 6.0])
+def test_the_bound_violation_is_the_largest_excursion_either_way(f):
+    """0.3 + 0.4 sin dips to -0.1; 0.9 + 0.2 sin peaks at 1.1 and 0.95 + 0.3 sin at 1.25 (4096 samples a period
+    hit both, at a quarter and three quarters of it, at any frequency)."""
     def sine(mean, amplitude):  # paper form: A1 cos(w t + phi1) with phi1 = -pi / 2
         c = _constant(mean)
         c[1], c[8] = amplitude, -math.pi / 2
         return c
-    assert Excitation(2.0, sine(0.3, 0.4), sine(0.5, 0.1)).bound_violation() == pytest.approx(0.1, abs=1e-12)
-    assert Excitation(2.0, sine(0.5, 0.1), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
-    assert Excitation(2.0, sine(0.9, 0.2), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
-    assert Excitation(2.0, sine(0.95, 0.3), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.25, abs=1e-12)
+    assert Excitation(f, sine(0.3, 0.4), sine(0.5, 0.1)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(f, sine(0.5, 0.1), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(f, sine(0.9, 0.2), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.1, abs=1e-12)
+    assert Excitation(f, sine(0.95, 0.3), sine(0.3, 0.4)).bound_violation() == pytest.approx(0.25, abs=1e-12)
 
 
 @pytest.mark.parametrize("end", ["low", "high"])
