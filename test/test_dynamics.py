@@ -133,3 +133,13 @@ def test_substeps_tile_the_step(m):
     for (s0, sm, s1), following in zip(fractions, [*fractions[1:], (1.0,)], strict=True):
         assert s1 - s0 == pytest.approx(1.0 / m, abs=1e-15) and sm == pytest.approx((s0 + s1) / 2, abs=1e-15)
         assert s1 == pytest.approx(following[0], abs=1e-15)
+
+
+@pytest.mark.parametrize(("lambda_h", "substeps"), [(0.5, 1), (2.0, 1), (2.0001, 2), (5.0, 3), (1e9, 256),
+                                                    (math.nan, 1)])
+def test_a_stiff_step_takes_the_fewest_substeps_that_keep_lambda_h_within_2(lambda_h, substeps):
+    """|lambda h| <= STABLE_LAMBDA_H (2) per substep, at most MAX_SUBSTEPS (256); NaN left to the caller."""
+    from finger_tap.model.dynamics import substep_count
+
+    h = 5e-4  # s
+    assert substep_count(lambda_h / h, h) == substeps

@@ -151,3 +151,15 @@ def test_static_fiber_length_solves_equilibrium():
                                         math.expm1(P.muscle.passive_shape))[0]
             assert f_t == pytest.approx(a * active_force_length(l_norm, P.muscle.active_shape) + f_pe, abs=1e-12)
             assert np.isfinite(lce) and 0 < lce < l_mt - P.flexor.tendon_slack_length
+
+
+def test_the_paths_shorten_the_flexor_and_lengthen_the_extensor_in_flexion_by_their_moment_arms():
+    """d l_mt / d theta = -r for the flexor and +r for the extensor (MODEL.md section 2), each its own r."""
+    from dataclasses import replace
+
+    from finger_tap.model.muscle import musculotendon_length, musculotendon_length_slope
+
+    plant = replace(P, flexor=replace(P.flexor, moment_arm=0.011), extensor=replace(P.extensor, moment_arm=0.009))
+    p = plant.packed
+    assert musculotendon_length_slope(p, L.FLEXOR) == -0.011 and musculotendon_length_slope(p, L.EXTENSOR) == 0.009
+    assert musculotendon_length(0.31, p, L.FLEXOR) == pytest.approx(p[L.FLEXOR + L.L_MT0] - 0.011 * 0.31, abs=1e-15)
