@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import math
+import re
 
 import numpy as np
 import pytest
@@ -484,3 +485,211 @@ def test_a_publishers_first_message_is_sequence_1():
     good = serialize_message(_excitation(0.1, 0.2))
     commands, errors = stream.decode([(good, _info(1)), (good, _info(3))], lambda info: "")
     assert [c.sequence for c in commands] == [1, 3] and errors == [] and stream.never_arrived == 1
+
+
+def test_rejections_warn_again_exactly_one_second_later_by_default(capfd):
+    now = [0.0]
+    rejections = Rejections(rclpy.logging.get_logger("rejections_default"), clock=lambda: now[0])
+    for t in (0.0, 0.999, 1.0, 1.5):
+        now[0] = t
+        rejections.reject("muscle_excitation", MessageError(f"at {t}"))
+    lines = [line.split("]: ")[1] for line in capfd.readouterr().err.splitlines() if "[rejections_default]" in line]
+    assert lines == ["rejected message on 'muscle_excitation' (1 so far): at 0.0",
+                     "rejected message on 'muscle_excitation' (3 so far): at 1.0"]
+
+
+def test_message_templates_start_at_zero():
+    """A template published before it is filled is a zero excitation, a finger at rest at time 0."""
+    assert decode_excitation(excitation_message()) == (0.0, 0.0)
+    assert decode_joint_state(joint_state_message()) == (0, 0.0, 0.0) and list(joint_state_message().effort) == [0.0]
+    assert decode_muscle_states(muscle_states_message()).tolist() == [[0.0] * 5] * 2
+
+
+NODE_STATES = [("muscle", 2), ("excitation,activation,fiber_length,fiber_velocity,tendon_force", 5)]
+
+
+@pytest.mark.parametrize(("dims", "offset"), [
+    ([("muscle", 2), ("theta", 5)], 0), ([*NODE_STATES, ("extra", 1)], 0), ([("muscle", 1), NODE_STATES[1]], 0),
+    ([("muscle", 2)], 0), (NODE_STATES, 1),
+])
+def test_a_muscle_states_layout_must_be_the_nodes_own(dims, offset):
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = muscle_states_message()
+    assert [(d.label, d.size) for d in msg.layout.dim] == NODE_STATES
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=0) for label, size in dims]
+    msg.layout.data_offset = offset
+    with pytest.raises(MessageError, match=r"layout \[.*\] offset \d+, expected"):
+        decode_muscle_states(msg)
+
+
+def test_a_layout_is_told_in_its_first_four_dimensions():
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = muscle_states_message()
+    msg.layout.dim = [MultiArrayDimension(label=f"d{k}", size=k, stride=0) for k in range(6)]
+    with pytest.raises(MessageError, match=r"layout \[\('d0', 0\), \('d1', 1\), \('d2', 2\), \('d3', 3\)\] offset"):
+        decode_muscle_states(msg)
+
+
+def test_the_stream_rejects_just_beyond_0_and_1_on_its_fast_path():
+    stream = ExcitationStream()
+    for u in ((_nudged(0.0, -1.0), 0.5), (0.5, _nudged(0.0, -1.0)), (_nudged(1.0, 1.0), 0.5), (0.5, _nudged(1.0, 1.0))):
+        with pytest.raises(MessageError, match=r"outside \[0, 1\]"):
+            stream._values(serialize_message(_excitation(*u)))
+
+
+def test_at_most_64_publishers_are_tallied_and_a_repeated_sequence_is_not_a_negative_loss():
+    assert ExcitationStream.MAX_PUBLISHERS == 64
+    stream = ExcitationStream()
+    good = serialize_message(_excitation(0.1, 0.2))
+    stream.decode([(good, _info(5)), (good, _info(5)), (good, _info(6))], lambda info: "")  # 5 twice
+    assert stream.never_arrived == 0
+
+
+def test_a_message_without_a_sequence_number_is_rejected_and_the_batch_goes_on():
+    stream = ExcitationStream()
+    good = serialize_message(_excitation(0.1, 0.2))
+    nothing = {"publisher_gid": {"data": b"g"}}  # no publication_sequence_number
+    commands, errors = stream.decode([(good, nothing), (good, {**nothing, "publication_sequence_number": 0}),
+                                      (good, _info(1))], lambda info: "")
+    assert [c.sequence for c in commands] == [1] and stream.never_arrived == 0
+    assert [str(e) for e in errors] == ["no publication sequence number from the middleware"] * 2
+
+
+def _with_label(length: int) -> bytes:
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = _excitation(0.1, 0.2)
+    msg.layout.dim = [MultiArrayDimension(label="m" * length, size=2, stride=2)]
+    return serialize_message(msg)
+
+
+def test_room_is_left_for_64_bytes_of_a_hand_typed_layout_and_no_more():
+    """The node's message is 52 bytes; one with a 71-character label is 116 (52 + 64): checked in full and refused
+    for its layout; the next size, 124 bytes, is refused unread, as a flood of large arrays is."""
+    stream = ExcitationStream()
+    assert stream.size == 52 and len(_with_label(71)) == 116 and len(_with_label(72)) == 124
+    with pytest.raises(MessageError, match="layout"):
+        stream._values(_with_label(71))
+    with pytest.raises(MessageError, match="124 bytes, far more than a muscle_excitation"):
+        stream._values(_with_label(72))
+
+
+def test_a_boundary_at_the_clocks_origin_is_a_boundary():
+    msg = coefficients_message(load_coefficients(COEFFICIENTS), None, 0)
+    assert msg.layout.data_offset == 4 and decode_coefficients(msg, 7).boundary_ns == 0
+
+
+def test_a_boundary_of_fractional_seconds_is_refused_whichever_way_it_rounds():
+    msg = coefficients_message(load_coefficients(COEFFICIENTS), None, 10**9)
+    for sec in (3.4, 3.6):
+        msg.data[2] = sec
+        with pytest.raises(MessageError, match="must be whole s"):
+            decode_coefficients(msg, 7)
+
+
+def test_a_layout_claiming_fewer_coefficients_than_the_data_holds_is_refused():
+    msg = coefficients_message(load_coefficients(COEFFICIENTS))
+    msg.layout.dim[1].size = 14
+    with pytest.raises(MessageError, match="does not fit 32 values"):
+        decode_coefficients(msg, 7)
+
+
+def _schedule() -> Float64MultiArray:
+    return schedule_message(Playback(load_coefficients(COEFFICIENTS), 5 * 10**9, 10**9, 1_000_000, 1))
+
+
+def test_a_schedule_layout_is_refused_unless_it_fits_its_data_after_the_header():
+    from std_msgs.msg import MultiArrayDimension
+
+    one = _schedule()
+    one.layout.dim = [MultiArrayDimension(label="paper_coefficient", size=15, stride=15)]
+    short = _schedule()
+    short.layout.dim[1].size = 14  # 2 x 14 after the 8 header values: 36, not 38
+    early = _schedule()
+    early.data = list(early.data)[1:]  # 37 values: 5 + 2 x 16 would fit, but the header has 6
+    early.layout.data_offset, early.layout.dim[1].size = 5, 16
+    for msg in (one, short, early):
+        with pytest.raises(MessageError, match="not an excitation_schedule layout"):
+            decode_schedule(msg)
+    bare = _schedule()
+    bare.data = list(bare.data)[:6] + list(bare.data)[8:]  # the schedule header, then straight to coefficients
+    bare.layout.data_offset = 6
+    with pytest.raises(MessageError, match="header of 0 values, expected 2 \\(frequency, amplitude\\)"):
+        decode_schedule(bare)
+
+
+@pytest.mark.parametrize(("index", "value"), [(0, -1.0), (1, 1e9), (5, 1e9), (2, 0.0), (3, 1.4), (0, 2.5)])
+def test_a_schedule_header_must_be_whole_times_and_counts(index, value):
+    """Grid and set origins in whole s and ns below 1e9, a sample period and a first sequence of at least 1."""
+    msg = _schedule()
+    msg.data[index] = value
+    with pytest.raises(MessageError, match="is not whole non-negative times and counts"):
+        decode_schedule(msg)
+
+
+def test_a_schedule_may_have_a_1_ns_sample_period():
+    msg = _schedule()
+    msg.data[2] = 1.0
+    assert decode_schedule(msg).sample_period_ns == 1
+
+
+@pytest.mark.parametrize("names", [["a"], ["z"], ["mcp", "mcp"]])
+def test_a_joint_state_or_torque_must_name_mcp_alone(names):
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    msg = joint_state_message()
+    msg.name = names
+    with pytest.raises(MessageError, match="expected joint"):
+        decode_joint_state(msg)
+    torque = torque_message(0.01)
+    torque.name = names
+    with pytest.raises(MessageError, match="expected joint"):
+        decode_torque(torque)
+
+
+def test_a_joint_state_or_torque_with_two_values_is_refused_and_long_name_lists_are_cut_at_3():
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    msg = joint_state_message()
+    msg.position = [0.0, 0.0]
+    with pytest.raises(MessageError, match="2 positions"):
+        decode_joint_state(msg)
+    torque = torque_message(0.01)
+    torque.effort = [0.0, 0.0]
+    with pytest.raises(MessageError, match="2 efforts"):
+        decode_torque(torque)
+    for names, shown in ((["a", "b", "c"], "['a', 'b', 'c'], "), (["a", "b", "c", "d"], "['a', 'b', 'c']..., ")):
+        msg, torque = joint_state_message(), torque_message(0.01)
+        msg.name = torque.name = names
+        with pytest.raises(MessageError, match=re.escape(f"got names {shown}")):
+            decode_joint_state(msg)
+        with pytest.raises(MessageError, match=re.escape(f"got names {shown}")):
+            decode_torque(torque)
+
+
+def test_a_non_finite_joint_state_says_which_value():
+    msg = joint_state_message()
+    msg.velocity = [math.inf]
+    with pytest.raises(MessageError, match=re.escape("non-finite position 0.0 or velocity inf")):
+        decode_joint_state(msg)
+    msg.velocity, msg.position = [0.0], [math.nan]
+    with pytest.raises(MessageError, match=re.escape("non-finite position nan or velocity 0.0")):
+        decode_joint_state(msg)
+
+
+def test_a_joint_stamp_has_nanoseconds_in_0_to_1e9():
+    msg = joint_state_message()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 0
+    assert decode_joint_state(msg)[0] == 3 * 10**9
+    msg.header.stamp.nanosec = 10**9
+    with pytest.raises(MessageError, match="nanosec 1000000000 outside"):
+        decode_joint_state(msg)
+
+
+def test_only_the_two_cdr_encapsulations_and_whole_layouts_parse():
+    big = _big_endian_array(["muscle"], [0.5, 0.5])
+    assert _float64_array_parses(big) and not _float64_array_parses(b"\x00\x02" + big[2:])
+    layout = _with_label(6)
+    assert all(not _float64_array_parses(layout[:n]) for n in range(4, 33))  # cut inside the layout
