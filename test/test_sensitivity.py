@@ -231,8 +231,10 @@ def test_activation_rate_partials(u, a):
     assert drate_da == pytest.approx(da, rel=1e-6, abs=1e-6)
 
 
-# (a, l_ce, l_mt): toe region, linear tendon region with a stretched fibre (passive force), slack tendon
-@pytest.mark.parametrize(("a", "l_ce", "l_mt"), [(0.3, 0.175, 0.3285), (0.9, 0.19, 0.3465), (0.5, 0.16, 0.3)])
+# (a, l_ce, l_mt): toe region, linear tendon region with a stretched fibre (passive force), slack tendon; an
+# activation below a_min and one above 1, which the clamp holds (dv/da = 0)
+@pytest.mark.parametrize(("a", "l_ce", "l_mt"), [(0.3, 0.175, 0.3285), (0.9, 0.19, 0.3465), (0.5, 0.16, 0.3),
+                                                 (0.005, 0.175, 0.3285), (1.2, 0.19, 0.3465)])
 @pytest.mark.parametrize("base", [L.FLEXOR, L.EXTENSOR])
 def test_contraction_partials(a, l_ce, l_mt, base):
     *values, dv_da, dv_dlce, dv_dlmt, dft_dlmt = contraction_with_partials(a, l_ce, l_mt, PACKED, base)
