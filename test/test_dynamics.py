@@ -143,3 +143,16 @@ def test_a_stiff_step_takes_the_fewest_substeps_that_keep_lambda_h_within_2(lamb
 
     h = 5e-4  # s
     assert substep_count(lambda_h / h, h) == substeps
+
+
+def test_an_external_torque_accelerates_flexion_by_tau_over_the_inertia():
+    """tau_ext (N m, flexion positive, as /external_torque carries it) adds tau / I to theta''; nothing else moves."""
+    from finger_tap.model.dynamics import derivatives_with_partials
+
+    state = (0.1, 2.0, 0.3, 0.6, 0.176, 0.181, 0.5, 0.2)
+    pushed = P.packed.copy()
+    pushed[L.EXTERNAL_TORQUE] = 0.02
+    for f in (derivatives, derivatives_with_partials):
+        free, forced = np.array(f(*state, P.packed)[:7]), np.array(f(*state, pushed)[:7])
+        assert forced[1] - free[1] == pytest.approx(0.02 / P.finger.inertia, rel=1e-9)
+        assert np.array_equal(np.delete(forced, 1), np.delete(free, 1))
