@@ -408,7 +408,9 @@ def test_a_hand_typed_length_that_only_one_header_fits_is_decoded_and_others_are
 
 @pytest.mark.parametrize("dims", [[("muscle", 2)], [("joint", 2), ("paper_coefficient", 15)],
                                   [("muscle", 3), ("paper_coefficient", 15)],
-                                  [("muscle", 2), ("paper_coefficient", 15), ("extra", 1)]])
+                                  [("muscle", 2), ("paper_coefficient", 15), ("extra", 1)],
+                                  [("muscle", 2), ("coefficient", 15)], [("muscle", 2), ("zeta", 15)],
+                                  [("muscle", 2), ("paper_coefficient", 16)]])
 def test_a_coefficient_layout_other_than_muscle_by_paper_coefficient_is_refused(dims):
     from std_msgs.msg import MultiArrayDimension
 
@@ -510,6 +512,7 @@ NODE_STATES = [("muscle", 2), ("excitation,activation,fiber_length,fiber_velocit
 
 @pytest.mark.parametrize(("dims", "offset"), [
     ([("muscle", 2), ("theta", 5)], 0), ([*NODE_STATES, ("extra", 1)], 0), ([("muscle", 1), NODE_STATES[1]], 0),
+    ([("muscle", 3), NODE_STATES[1]], 0),
     ([("muscle", 2)], 0), (NODE_STATES, 1),
 ])
 def test_a_muscle_states_layout_must_be_the_nodes_own(dims, offset):
@@ -552,8 +555,8 @@ def test_a_message_without_a_sequence_number_is_rejected_and_the_batch_goes_on()
     good = serialize_message(_excitation(0.1, 0.2))
     nothing = {"publisher_gid": {"data": b"g"}}  # no publication_sequence_number
     commands, errors = stream.decode([(good, nothing), (good, {**nothing, "publication_sequence_number": 0}),
-                                      (good, _info(1))], lambda info: "")
-    assert [c.sequence for c in commands] == [1] and stream.never_arrived == 0
+                                      (good, _info(2))], lambda info: "")
+    assert [c.sequence for c in commands] == [2] and stream.never_arrived == 0  # 0 is no sequence number: untallied
     assert [str(e) for e in errors] == ["no publication sequence number from the middleware"] * 2
 
 
@@ -620,7 +623,7 @@ def test_a_schedule_layout_is_refused_unless_it_fits_its_data_after_the_header()
         decode_schedule(bare)
 
 
-@pytest.mark.parametrize(("index", "value"), [(0, -1.0), (1, 1e9), (5, 1e9), (2, 0.0), (3, 1.4), (0, 2.5)])
+@pytest.mark.parametrize(("index", "value"), [(0, -1.0), (1, 1e9), (5, 1e9), (2, 0.0), (3, 1.4), (0, 2.5), (0, 2.6)])
 def test_a_schedule_header_must_be_whole_times_and_counts(index, value):
     """Grid and set origins in whole s and ns below 1e9, a sample period and a first sequence of at least 1."""
     msg = _schedule()
@@ -693,3 +696,70 @@ def test_only_the_two_cdr_encapsulations_and_whole_layouts_parse():
     assert _float64_array_parses(big) and not _float64_array_parses(b"\x00\x02" + big[2:])
     layout = _with_label(6)
     assert all(not _float64_array_parses(layout[:n]) for n in range(4, 33))  # cut inside the layout
+
+
+def test_the_tally_follows_each_publishers_highest_sequence_out_of_order():
+    """1, 5, 3: the last seen is 5, the first 1; 2 and 4 never arrived."""
+    stream = ExcitationStream()
+    good = serialize_message(_excitation(0.1, 0.2))
+    stream.decode([(good, _info(1)), (good, _info(5)), (good, _info(3))], lambda info: "")
+    assert stream.never_arrived == 2
+
+
+def test_a_schedule_layout_of_three_dimensions_or_another_label_is_refused():
+    from std_msgs.msg import MultiArrayDimension
+
+    three = _schedule()
+    three.layout.dim = [*three.layout.dim, MultiArrayDimension(label="extra", size=0, stride=0)]
+    zeta = _schedule()
+    zeta.layout.dim[1].label = "zeta"
+    for msg in (three, zeta):
+        with pytest.raises(MessageError, match="not an excitation_schedule layout"):
+            decode_schedule(msg)
+
+
+def test_a_schedules_origins_keep_their_nanoseconds():
+    playback = Playback(load_coefficients(COEFFICIENTS), 1_700_000_000_123_456_789, 1_700_000_000_987_654_321,
+                        1_000_000, 7)
+    back = decode_schedule(schedule_message(playback))
+    assert (back.set_origin_ns, back.grid_origin_ns) == (1_700_000_000_123_456_789, 1_700_000_000_987_654_321)
+
+
+def test_a_boundary_of_fractional_nanoseconds_is_refused_whichever_way_it_rounds():
+    msg = coefficients_message(load_coefficients(COEFFICIENTS), None, 10**9)
+    for nanosec in (5.4, 5.6):
+        msg.data[3] = nanosec
+        with pytest.raises(MessageError, match="whole ns"):
+            decode_coefficients(msg, 7)
+
+
+def test_an_external_torques_stamp_has_nanoseconds_below_1e9():
+    from finger_tap.ros.messages import decode_torque, torque_message
+
+    msg = torque_message(0.01)
+    msg.header.stamp.nanosec = 10**9
+    with pytest.raises(MessageError, match="is not a time"):
+        decode_torque(msg)
+
+
+@pytest.mark.parametrize("velocities", [[], [0.0, 0.0]])
+def test_a_joint_state_needs_one_velocity(velocities):
+    msg = joint_state_message()
+    msg.velocity = velocities
+    with pytest.raises(MessageError, match=f"{len(velocities)} velocities"):
+        decode_joint_state(msg)
+
+
+def test_a_fixed_layout_joint_state_has_nanoseconds_below_1e9():
+    from finger_tap.ros.messages import JointStream
+
+    joints = JointStream()
+    raw = joints.layout.encode(np.array([[3, 10**9, 0.1, 0.0, 0.0]], dtype=object))[0]
+    with pytest.raises(MessageError, match="nanosec 1000000000 outside"):
+        joints.decode(raw)
+
+
+def test_an_array_with_nothing_in_it_is_a_whole_message():
+    """No dimensions, no data: 16 bytes, the walk ending exactly at the end of the count (rclpy pads to 20)."""
+    raw = serialize_message(Float64MultiArray())[:16]
+    assert _float64_array_parses(raw) and list(deserialize_message(raw, Float64MultiArray).data) == []

@@ -482,7 +482,8 @@ def _float64_array_parses(data: bytes) -> bool:
         count = uint32()
     except IndexError:
         return False
-    pos += -pos % 8
+    if count:  # the doubles are 8-aligned; an empty sequence needs no padding (Fast CDR reads 16 bytes as whole)
+        pos += -pos % 8
     return pos + 8 * count <= len(body)
 
 
