@@ -92,7 +92,7 @@ def _constant(u: float) -> np.ndarray:
 def test_the_bound_check_allows_1e_5_and_no_more(level, muscle):
     """Optimizers meet 0 <= u <= 1 to about 1e-5 (excitation.py): just inside that slack passes, just outside fails."""
     outward = 1.0 if level == 1.0 else -1.0
-    for excess, accepted in ((0.9e-5, True), (1.1e-5, False)):
+    for excess, accepted in ((0.9e-5, True), (1e-5, True), (1.1e-5, False)):  # the slack itself is inside
         u = level + outward * excess
         exc = Excitation(2.0, *(_constant(u if m == muscle else 0.5) for m in ("flexor", "extensor")))
         if accepted:
@@ -158,8 +158,10 @@ def test_the_frequency_is_in_0_to_100_hz_open_at_0(frequency, accepted):
 
 def test_an_excitation_whose_period_cannot_be_sampled_is_refused():
     """5e-324 Hz: the samples' times overflow to inf and u to NaN, which must fail the bound check, not pass it."""
+    unsampleable = Excitation(5e-324, _constant(0.5), _constant(0.5))
+    assert unsampleable.bounds().shape == (2, 2) and np.isnan(unsampleable.bounds()).all()
     with pytest.raises(CoefficientError, match=r"'flexor' excitation must stay in \[0, 1\].*\[nan, nan\]"):
-        Excitation(5e-324, _constant(0.5), _constant(0.5)).validated(7)
+        unsampleable.validated(7)
 
 
 @pytest.mark.parametrize("f", [0.7, 2.0, 6.0])
