@@ -43,7 +43,7 @@ def test_a_5khz_flood_of_bad_commands_leaves_the_loop_intact(loop, tmp_path, kin
     pattern = (r"(\d+) from another publisher" if kind == "foreign"
                else r"rejected (\d+) messages \(muscle_excitation: \1\)")
     counted = re.search(pattern, run.log)
-    assert counted and int(counted[1]) + run.never_arrived == run.published, run.log
+    assert run.acked and counted and int(counted[1]) + run.never_arrived == run.published, run.log
     assert run.never_arrived < NEVER_ARRIVED.get(kind, 0.05) * run.published, run.log
     # the motion is the offline simulation's, and memory stayed bounded
     # (RMS to the bring-up's limit, measured 0.04-0.06 deg under floods at load 6; at most the 0.5 deg)
