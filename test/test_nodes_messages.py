@@ -20,6 +20,7 @@ from finger_tap.ros.messages import (
     MessageError,
     Rejections,
     StampOrder,
+    _dims,
     _float64_array_parses,
     coefficients_message,
     cost_message,
@@ -29,11 +30,13 @@ from finger_tap.ros.messages import (
     decode_joint_state,
     decode_muscle_states,
     decode_schedule,
+    decode_torque,
     excitation_message,
     joint_state_message,
     muscle_states_message,
     schedule_message,
     set_stamp,
+    torque_message,
 )
 
 COEFFICIENTS = "config/coefficients_6hz.yaml"
@@ -286,8 +289,6 @@ def test_joint_and_muscle_streams_round_trip_and_check_every_field():
 def test_external_torque_round_trip_through_cdr():
     from sensor_msgs.msg import JointState
 
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     msg = deserialize_message(serialize_message(torque_message(-0.05, 10 * 10**9 + 5)), JointState)
     assert decode_torque(msg) == (10 * 10**9 + 5, -0.05)
     assert decode_torque(torque_message(0.0)) == (0, 0.0)
@@ -300,16 +301,12 @@ def test_external_torque_round_trip_through_cdr():
     (1e300, "in [-10, 10] N m"),
 ])
 def test_bad_external_torques_are_rejected_with_the_range(torque, reason):
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     with pytest.raises(MessageError) as info:
         decode_torque(torque_message(torque))
     assert reason in str(info.value)
 
 
 def test_external_torque_needs_the_joint_and_one_effort():
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     msg = torque_message(0.01)
     msg.name = ["wrist"]
     with pytest.raises(MessageError, match="expected joint \\['mcp'\\] with one effort"):
@@ -412,29 +409,24 @@ def test_a_hand_typed_length_that_only_one_header_fits_is_decoded_and_others_are
                                   [("muscle", 2), ("coefficient", 15)], [("muscle", 2), ("zeta", 15)],
                                   [("muscle", 2), ("paper_coefficient", 16)]])
 def test_a_coefficient_layout_other_than_muscle_by_paper_coefficient_is_refused(dims):
-    from std_msgs.msg import MultiArrayDimension
-
     msg = coefficients_message(load_coefficients(COEFFICIENTS))
-    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=0) for label, size in dims]
+    msg.layout.dim = _dims(*dims)
     with pytest.raises(MessageError, match="does not fit"):
         decode_coefficients(msg, 7)
 
 
 def test_a_schedule_needs_its_layout_and_a_first_sequence_of_at_least_1():
-    exc = load_coefficients(COEFFICIENTS)
-    msg = schedule_message(Playback(exc, 5 * 10**9, 10**9, 1_000_000, 1))
+    msg = _schedule()
     msg.layout.dim[1].label = "coefficient"
     with pytest.raises(MessageError, match="not an excitation_schedule layout"):
         decode_schedule(msg)
-    msg = schedule_message(Playback(exc, 5 * 10**9, 10**9, 1_000_000, 1))
+    msg = _schedule()
     msg.data[3] = 0.0  # first_sequence: sequence numbers start at 1
     with pytest.raises(MessageError, match="whole non-negative times and counts"):
         decode_schedule(msg)
 
 
 def test_an_external_torque_is_accepted_at_its_limit_and_needs_a_stamp_at_or_after_0():
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     for torque in (-10.0, 10.0):
         assert decode_torque(torque_message(torque))[1] == torque
         with pytest.raises(MessageError, match=r"in \[-10, 10\] N m"):
@@ -464,10 +456,8 @@ def _big_endian_array(labels: list[str], values: list[float]) -> bytes:
 def test_whole_cdr_arrays_parse_in_either_byte_order_and_one_byte_short_do_not(label, count):
     """The walk checks each field's alignment (4 for counts, 8 for the doubles, from after the 4-byte header):
     labels of every length mod 4 move the doubles' padding."""
-    from std_msgs.msg import MultiArrayDimension
-
     msg = Float64MultiArray(data=[0.5] * count)
-    msg.layout.dim = [MultiArrayDimension(label=label, size=2, stride=2)]
+    msg.layout.dim = _dims((label, 2))
     little, big = serialize_message(msg), _big_endian_array([label], [0.5] * count)
     assert len(little) == len(big)
     for raw in (little, big):
@@ -516,21 +506,17 @@ NODE_STATES = [("muscle", 2), ("excitation,activation,fiber_length,fiber_velocit
     ([("muscle", 2)], 0), (NODE_STATES, 1),
 ])
 def test_a_muscle_states_layout_must_be_the_nodes_own(dims, offset):
-    from std_msgs.msg import MultiArrayDimension
-
     msg = muscle_states_message()
     assert [(d.label, d.size) for d in msg.layout.dim] == NODE_STATES
-    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=0) for label, size in dims]
+    msg.layout.dim = _dims(*dims)
     msg.layout.data_offset = offset
     with pytest.raises(MessageError, match=r"layout \[.*\] offset \d+, expected"):
         decode_muscle_states(msg)
 
 
 def test_a_layout_is_told_in_its_first_four_dimensions():
-    from std_msgs.msg import MultiArrayDimension
-
     msg = muscle_states_message()
-    msg.layout.dim = [MultiArrayDimension(label=f"d{k}", size=k, stride=0) for k in range(6)]
+    msg.layout.dim = _dims(*((f"d{k}", k) for k in range(6)))
     with pytest.raises(MessageError, match=r"layout \[\('d0', 0\), \('d1', 1\), \('d2', 2\), \('d3', 3\)\] offset"):
         decode_muscle_states(msg)
 
@@ -561,10 +547,8 @@ def test_a_message_without_a_sequence_number_is_rejected_and_the_batch_goes_on()
 
 
 def _with_label(length: int) -> bytes:
-    from std_msgs.msg import MultiArrayDimension
-
     msg = _excitation(0.1, 0.2)
-    msg.layout.dim = [MultiArrayDimension(label="m" * length, size=2, stride=2)]
+    msg.layout.dim = _dims(("m" * length, 2))
     return serialize_message(msg)
 
 
@@ -604,10 +588,8 @@ def _schedule() -> Float64MultiArray:
 
 
 def test_a_schedule_layout_is_refused_unless_it_fits_its_data_after_the_header():
-    from std_msgs.msg import MultiArrayDimension
-
     one = _schedule()
-    one.layout.dim = [MultiArrayDimension(label="paper_coefficient", size=15, stride=15)]
+    one.layout.dim = _dims(("paper_coefficient", 15))
     short = _schedule()
     short.layout.dim[1].size = 14  # 2 x 14 after the 8 header values: 36, not 38
     early = _schedule()
@@ -640,8 +622,6 @@ def test_a_schedule_may_have_a_1_ns_sample_period():
 
 @pytest.mark.parametrize("names", [["a"], ["z"], ["mcp", "mcp"]])
 def test_a_joint_state_or_torque_must_name_mcp_alone(names):
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     msg = joint_state_message()
     msg.name = names
     with pytest.raises(MessageError, match="expected joint"):
@@ -653,8 +633,6 @@ def test_a_joint_state_or_torque_must_name_mcp_alone(names):
 
 
 def test_a_joint_state_or_torque_with_two_values_is_refused_and_long_name_lists_are_cut_at_3():
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     msg = joint_state_message()
     msg.position = [0.0, 0.0]
     with pytest.raises(MessageError, match="2 positions"):
@@ -707,10 +685,8 @@ def test_the_tally_follows_each_publishers_highest_sequence_out_of_order():
 
 
 def test_a_schedule_layout_of_three_dimensions_or_another_label_is_refused():
-    from std_msgs.msg import MultiArrayDimension
-
     three = _schedule()
-    three.layout.dim = [*three.layout.dim, MultiArrayDimension(label="extra", size=0, stride=0)]
+    three.layout.dim = [*three.layout.dim, *_dims(("extra", 0))]
     zeta = _schedule()
     zeta.layout.dim[1].label = "zeta"
     for msg in (three, zeta):
@@ -734,8 +710,6 @@ def test_a_boundary_of_fractional_nanoseconds_is_refused_whichever_way_it_rounds
 
 
 def test_an_external_torques_stamp_has_nanoseconds_below_1e9():
-    from finger_tap.ros.messages import decode_torque, torque_message
-
     msg = torque_message(0.01)
     msg.header.stamp.nanosec = 10**9
     with pytest.raises(MessageError, match="is not a time"):
