@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-from run import COMPILED, MODULES, OUT, copy_tree
-
-#: A survivor's heading and diff, as run.py writes them.
-SURVIVOR = re.compile(r"### (\S+ \S+)\n\n```diff\n--- mutation diff ---\n(.*?)```", re.S)
+from run import COMPILED, MODULES, OUT, SURVIVOR, copy_tree, test_command
 
 
 def main() -> None:
@@ -34,7 +31,7 @@ def main() -> None:
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
     if args.name not in COMPILED:
         env["NUMBA_DISABLE_JIT"] = "1"
-    command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *MODULES[args.name][1]]
+    command = test_command(MODULES[args.name][1])
     if subprocess.run(command, cwd=tree, env=env, capture_output=True).returncode:
         sys.exit(f"the tests fail in {tree} before any mutant: fix them first")
     alive = []
@@ -53,11 +50,10 @@ def main() -> None:
         finally:
             subprocess.run(["patch", "-p1", "-s", "-R"], input=diff, text=True, cwd=tree, check=True,
                            capture_output=True)
-            subprocess.run(["rm", "-rf", str(tree / ".numba-mutant")], check=True)
-        if not killed:
-            alive.append(title)
+            shutil.rmtree(tree / ".numba-mutant", ignore_errors=True)
         print(f"{'killed' if killed else 'ALIVE'}: {title}", flush=True)
         if not killed:
+            alive.append(title)
             print("\n".join(f"    {line}" for line in diff.splitlines()
                             if line[:1] in "+-" and not line.startswith(("+++", "---"))), flush=True)
     print(f"{len(survivors)} survivors, {len(alive)} alive against today's tests")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -73,9 +74,18 @@ def copy_tree(to: Path) -> None:
             shutil.copy2(ROOT / name, to / name)
 
 
+def test_command(tests: tuple[str, ...]) -> list[str]:
+    """The pytest run that must fail for a mutant to count as killed (stops at the first failure)."""
+    return [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+
+
+#: One survivor in survivors.md: its place and operator, then its diff (as :func:`tally` writes it).
+SURVIVOR = re.compile(r"### (\S+ \S+)\n\n```diff\n(?:--- mutation diff ---\n)?(.*?)\n```\n", re.S)
+
+
 def config(module: str, tests: tuple[str, ...], compiled: bool) -> str:
     """The cosmic-ray session config for ``module`` against ``tests`` (run from the tree's copy)."""
-    command = f"{sys.executable} -m pytest -x -q -p no:cacheprovider {' '.join(tests)}"
+    command = " ".join(test_command(tests))
     if compiled:
         command = (f"bash -c 'cache=$(mktemp -d); env -u NUMBA_DISABLE_JIT NUMBA_CACHE_DIR=$cache {command}; "
                    "status=$?; rm -rf $cache; exit $status'")
