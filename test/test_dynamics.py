@@ -7,7 +7,15 @@ import pytest
 
 from finger_tap.model import Excitation, default_plant, load_coefficients, simulate, static_start
 from finger_tap.model import layout as L
-from finger_tap.model.dynamics import derivatives, rk4_step
+from finger_tap.model.dynamics import (
+    _quadratic,
+    derivatives,
+    derivatives_with_partials,
+    quadratic_weights,
+    rk4_step,
+    substep_count,
+    substep_fractions,
+)
 from finger_tap.model.muscle import musculotendon_length, tendon_force
 from finger_tap.optim import default_task
 
@@ -108,8 +116,6 @@ def test_stiff_states_are_substepped_not_diverging():
 def test_the_substeps_interpolation_is_exact_for_quadratics_and_its_weights_are_its_slopes():
     """A stiff step's excitation between its start, middle and end samples: the quadratic through them, exact for
     any quadratic in time; its weights are the Lagrange basis (the slopes of the interpolant in each sample)."""
-    from finger_tap.model.dynamics import _quadratic, quadratic_weights
-
     rng = np.random.default_rng(11)
     for c0, c1, c2 in rng.normal(size=(5, 3)):
         def u(s, c0=c0, c1=c1, c2=c2):
@@ -126,8 +132,6 @@ def test_the_substeps_interpolation_is_exact_for_quadratics_and_its_weights_are_
 @pytest.mark.parametrize("m", [2, 3, 7])
 def test_substeps_tile_the_step(m):
     """m equal substeps: each starts where the last ended, from 0 to 1, with its middle halfway."""
-    from finger_tap.model.dynamics import substep_fractions
-
     fractions = [substep_fractions(i, m) for i in range(m)]
     assert fractions[0][0] == 0.0 and fractions[-1][2] == 1.0
     for (s0, sm, s1), following in zip(fractions, [*fractions[1:], (1.0,)], strict=True):
@@ -139,16 +143,12 @@ def test_substeps_tile_the_step(m):
                                                     (math.nan, 1)])
 def test_a_stiff_step_takes_the_fewest_substeps_that_keep_lambda_h_within_2(lambda_h, substeps):
     """|lambda h| <= STABLE_LAMBDA_H (2) per substep, at most MAX_SUBSTEPS (256); NaN left to the caller."""
-    from finger_tap.model.dynamics import substep_count
-
     h = 5e-4  # s
     assert substep_count(lambda_h / h, h) == substeps
 
 
 def test_an_external_torque_accelerates_flexion_by_tau_over_the_inertia():
     """tau_ext (N m, flexion positive, as /external_torque carries it) adds tau / I to theta''; nothing else moves."""
-    from finger_tap.model.dynamics import derivatives_with_partials
-
     state = (0.1, 2.0, 0.3, 0.6, 0.176, 0.181, 0.5, 0.2)
     pushed = P.packed.copy()
     pushed[L.EXTERNAL_TORQUE] = 0.02

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 import yaml
 
+from finger_tap.contract import STATE_NAMES
 from finger_tap.model import CoefficientError, Excitation, State, linear_to_paper, load_coefficients, paper_to_linear
-from finger_tap.model.excitation import fourier_basis, save_coefficients
+from finger_tap.model.excitation import fourier_basis, read_coefficient_file, save_coefficients
+from finger_tap.model.state import STATE_RANGES
 
 RNG = np.random.default_rng(7)
 
@@ -181,10 +183,6 @@ def test_the_bound_violation_is_the_largest_excursion_either_way(f):
 @pytest.mark.parametrize("end", ["low", "high"])
 def test_a_start_state_is_accepted_at_the_ends_of_its_ranges_and_not_beyond(tmp_path, end):
     """Every state at the end of its STATE_RANGES reads back; the next float beyond any one is refused."""
-    from finger_tap.contract import STATE_NAMES
-    from finger_tap.model.excitation import read_coefficient_file
-    from finger_tap.model.state import STATE_RANGES
-
     values = [low if end == "low" else high for low, high in STATE_RANGES]
     exc = Excitation(2.0, _constant(0.5), _constant(0.5), 0.31)
     path = tmp_path / "c.yaml"

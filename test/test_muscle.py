@@ -1,6 +1,7 @@
 """Thelen 2003 curves and activation dynamics against their defining identities."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ from finger_tap.model.muscle import (
     activation_rate,
     active_force_length,
     fiber_velocity,
+    musculotendon_length,
+    musculotendon_length_slope,
     passive_force_length,
     static_fiber_length,
     tendon_force,
@@ -155,10 +158,6 @@ def test_static_fiber_length_solves_equilibrium():
 
 def test_the_paths_shorten_the_flexor_and_lengthen_the_extensor_in_flexion_by_their_moment_arms():
     """d l_mt / d theta = -r for the flexor and +r for the extensor (MODEL.md section 2), each its own r."""
-    from dataclasses import replace
-
-    from finger_tap.model.muscle import musculotendon_length, musculotendon_length_slope
-
     plant = replace(P, flexor=replace(P.flexor, moment_arm=0.011), extensor=replace(P.extensor, moment_arm=0.009))
     p = plant.packed
     assert musculotendon_length_slope(p, L.FLEXOR) == -0.011 and musculotendon_length_slope(p, L.EXTENSOR) == 0.009
