@@ -23,7 +23,7 @@ from finger_tap.optim.records import CaseRecord
 
 def record(**fields) -> CaseRecord:
     """A case record with the given fields; the rest are neutral numbers."""
-    values = {f.name: 0.0 for f in dataclasses.fields(CaseRecord)}
+    values = {f.name: 0.0 for f in dataclasses.fields(CaseRecord) if f.default is dataclasses.MISSING}
     values.update(mass_scale=1.0, specific_tension=50.0, starts=1, flexor=(0.0,) * 15, extensor=(0.0,) * 15)
     values.update(fields)
     return CaseRecord(**values)

@@ -16,10 +16,12 @@ import pytest
 from finger_tap.model import State, default_plant, load_coefficients, save_coefficients, simulate
 from finger_tap.model.excitation import read_coefficient_file
 from finger_tap.optim import default_task
+from finger_tap.optim.case_metrics import case_record, recorded_solution
 from finger_tap.optim.cycle import PeriodMap, state_scale
 from finger_tap.optim.feasibility import FINE_FACTOR, bound_violation, period_grid
 from finger_tap.optim.floquet import perturbation_decay, stability
 from finger_tap.optim.periodic import PeriodicObjective, PeriodicSettings, optimize_periodic
+from finger_tap.optim.records import StudyResults
 from finger_tap.optim.tracking import rms_per_window
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -134,6 +136,25 @@ def test_the_periodic_optimum_repeats_with_the_cost_it_reports(periodic_6hz, tmp
     excitation, start = read_coefficient_file(path, 7)
     np.testing.assert_allclose(start.array, s.start.array, rtol=1e-15)
     np.testing.assert_allclose(excitation.linear, s.excitation.linear, rtol=1e-12, atol=1e-15)
+
+
+def test_a_transient_solve_already_run_gives_the_same_periodic_optimum_through_study_json(periodic_6hz, tmp_path):
+    """The study's steady part starts from the sweep case's record instead of solving it again: the same starts,
+    read back from study.json, give the same optimum bit for bit, without the transient solve."""
+    results = StudyResults({})
+    record = case_record(PLANT, TASK, periodic_6hz.transient, mass_scale=1.0, specific_tension=50.0)
+    results.add("sweep", record)
+    results.write(tmp_path / "study.json")
+    transient = recorded_solution(StudyResults.read(tmp_path / "study.json").cases["sweep"][0])
+    again = optimize_periodic(PLANT, TASK, settings=PeriodicSettings.quick(), transient=transient)
+    assert again.J == periodic_6hz.J and again.transient is transient
+    np.testing.assert_array_equal(again.excitation.linear, periodic_6hz.excitation.linear)
+    np.testing.assert_array_equal(again.start.array, periodic_6hz.start.array)
+    assert again.simulations == periodic_6hz.simulations - periodic_6hz.transient.simulations
+    # a continuation joins the recorded starts: from the optimum itself, nothing worse than it
+    joined = optimize_periodic(PLANT, TASK, settings=PeriodicSettings.quick(), transient=transient,
+                               initial=periodic_6hz.excitation)
+    assert joined.starts == periodic_6hz.starts + 1 and joined.J <= periodic_6hz.J * (1 + 1e-12)
 
 
 def test_rms_per_window_of_a_sinusoid():

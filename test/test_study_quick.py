@@ -50,7 +50,8 @@ def test_quick_study_end_to_end(tmp_path):
     # the steady-state part: a periodic optimum per sweep frequency (the quick plan is not continued upward)
     steady = doc["steady"]["records"]
     assert [r["frequency"] for r in steady] == [2.0, 4.0, 6.0, 7.0]
-    for r in steady:
+    for r, fourier in zip(steady, doc["sweep"], strict=True):
+        assert r["transient_cost"] == fourier["J"]  # its starts are the sweep case's: not solved again
         assert r["periodicity_error"] <= 1e-9 and len(r["moduli"]) == 6 and len(r["periodic_rms_deg"]) == 60
         # started from the transient optimum's own steady cycle, never worse
         assert r["J"] <= r["settled_cost"]

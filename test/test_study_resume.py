@@ -1,5 +1,6 @@
 """study.json: the schema of issue 3, atomic incremental writes, and resuming after an interruption."""
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -19,7 +20,7 @@ from finger_tap.optim.study_outputs import finish
 RECORD_KEYS = {"frequency", "amplitude", "mass_scale", "specific_tension", "J", "J1", "J2", "tracking_share",
                "max_u_flexor", "max_u_extensor", "mean_a_flexor", "mean_a_extensor", "max_fiber_speed",
                "rms_error_deg", "amplitude_ratio", "constraint_violation", "solve_seconds", "starts", "J_spread",
-               "coefficients"}
+               "coefficients", "starts_found"}
 TINY = SolveSettings(starts=1, global_evaluations=14, sqp_iterations=3, sqp_rounds=1)
 
 
@@ -72,6 +73,10 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
                              np.array(record["coefficients"]["extensor"]))
             # the bound on 20000 samples, not the repair's own 1500, within the slack validation allows
             assert exc.bound_violation(samples=20000) <= BOUND_TOLERANCE
+            # every start's optimum, the best one the case's (before its repair onto the bound and re-simulation)
+            found = record["starts_found"]
+            assert len(found) == record["starts"] and all(len(s["linear"]) == 30 for s in found)
+            assert min(s["J"] for s in found) == pytest.approx(record["J"], rel=1e-6)
     assert final["mass_50"][0]["mass_scale"] == 0.5
     assert final["small_amplitude"][0]["amplitude"] == pytest.approx(0.0775)
     assert sorted(r["specific_tension"] for r in final["specific_tension"]) == [50.0, 70.0]
@@ -118,6 +123,38 @@ def test_study_file_round_trip(tmp_path):
     results.write(tmp_path / "study.json")
     again = StudyResults.read(tmp_path / "study.json")
     assert again == results
+
+
+def test_the_starts_optima_round_trip_and_are_checked(tmp_path):
+    from test_optim_criteria import record
+
+    from finger_tap.optim.case_metrics import recorded_solution
+
+    optima = (tuple(np.linspace(0.1, 0.3, 30)), tuple(np.linspace(1 / 3, 0.05, 30)))
+    case = dataclasses.replace(record(frequency=4.0, J=0.0021), start_costs=(0.0021, 1 / 300), start_optima=optima)
+    results = StudyResults(tiny_plan().describe())
+    results.add("sweep", case)
+    path = tmp_path / "study.json"
+    results.write(path)
+    again = StudyResults.read(path).cases["sweep"][0]
+    assert again == case  # bit for bit: a resumed study starts its steady part from the same points
+    solution = recorded_solution(again)
+    assert solution.start_costs == (0.0021, 1 / 300) and solution.J == 0.0021
+    np.testing.assert_array_equal(np.array(solution.start_optima), np.array(optima))
+    np.testing.assert_array_equal(solution.excitation.linear, case.excitation().linear)
+    doc = json.loads(path.read_text())
+    del doc["sweep"][0]["starts_found"]  # a file written before the starts were kept: read, with none
+    path.write_text(json.dumps(doc))
+    old = StudyResults.read(path).cases["sweep"][0]
+    assert old.start_optima == () and recorded_solution(old) is None
+    doc["sweep"][0]["starts_found"] = [{"J": 0.0021, "linear": [0.1] * 29}]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(StudyFileError, match=r"sweep\[0\]\.starts_found\[0\]\.linear must be a list of 30 numbers"):
+        StudyResults.read(path)
+    doc["sweep"][0]["starts_found"] = [{"J": "NaN", "linear": [0.1] * 30}]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(StudyFileError, match=r"starts_found\[0\]\.J must be a finite number"):
+        StudyResults.read(path)
 
 
 def _study(out, *extra: str) -> subprocess.Popen:

@@ -1,4 +1,5 @@
-"""What the study records about one optimized case (:class:`~finger_tap.optim.records.CaseRecord`)."""
+"""What the study records about one optimized case (:class:`~finger_tap.optim.records.CaseRecord`), and the solve
+back from its record."""
 
 from __future__ import annotations
 
@@ -47,4 +48,20 @@ def case_record(plant: Plant, task: Task, solution: Solution, *, mass_scale: flo
         starts=solution.starts, J_spread=solution.J_spread,
         flexor=tuple(float(v) for v in solution.excitation.flexor),
         extensor=tuple(float(v) for v in solution.excitation.extensor),
+        start_costs=tuple(float(J) for J in solution.start_costs),
+        start_optima=tuple(tuple(float(v) for v in x) for x in solution.start_optima),
     )
+
+
+def recorded_solution(record: CaseRecord) -> Solution | None:
+    """The solve a record keeps, as :func:`~finger_tap.optim.optimize` returned it (its optimum and each start's),
+    for a later stage to start from; None for a record without its starts' optima (files written before them).
+
+    ``simulations`` is 0: the record does not keep it.
+    """
+    if not record.start_optima:
+        return None
+    return Solution(excitation=record.excitation(), J=record.J, J1=record.J1, J2=record.J2, starts=record.starts,
+                    J_spread=record.J_spread, constraint_violation=record.constraint_violation,
+                    solve_seconds=record.solve_seconds, start_costs=record.start_costs,
+                    start_optima=tuple(np.array(x) for x in record.start_optima))

@@ -182,12 +182,16 @@ class PeriodicSolution:
 
 
 def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | None = None,
-                      initial: Excitation | None = None, progress: Callable[[str], None] | None = None,
+                      initial: Excitation | None = None, transient: Solution | None = None,
+                      progress: Callable[[str], None] | None = None,
                       cancel: threading.Event | None = None) -> PeriodicSolution:
     """The periodic optimum of ``task`` (its frequency, amplitude, mu and order; its cycle count is not used).
 
     ``initial`` joins the transient solve's candidates (continuation), as in
-    :func:`~finger_tap.optim.optimize`. Raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set,
+    :func:`~finger_tap.optim.optimize`. ``transient``: this task's transient solve, already run
+    (the study's sweep case): its optima are the starts and it is not solved again; ``initial``
+    (its coefficients at this frequency, repaired onto the bound) then joins them as one more
+    start. Raises :class:`~finger_tap.optim.Cancelled` if ``cancel`` is set,
     :class:`~finger_tap.optim.cycle.CycleError` if no start has a steady cycle.
     """
     clock = time.perf_counter()
@@ -197,9 +201,13 @@ def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | 
         if progress is not None:
             progress(f"{task.frequency:g} Hz periodic: {message}")
 
-    transient = optimize(plant, task, settings=s.solve, initial=initial, progress=progress, cancel=cancel)
+    extra: list[np.ndarray] = []
+    if transient is None:
+        transient = optimize(plant, task, settings=s.solve, initial=initial, progress=progress, cancel=cancel)
+    elif initial is not None:
+        extra.append(repair(initial.linear, task.fourier_order).ravel())
     with threadpool_limits(limits=1, user_api="blas"):  # small dense algebra, as in optimize
-        searches = _starts(plant, task, transient, s, cancel, say)
+        searches = _starts(plant, task, transient, extra, s, cancel, say)
         if not searches:
             raise CycleError(f"no steady cycle at {task.frequency:g} Hz from any of the transient optima")
         run_starts(searches, race_margin=s.race_margin, say=say)
@@ -225,26 +233,27 @@ def optimize_periodic(plant: Plant, task: Task, *, settings: PeriodicSettings | 
     return solution
 
 
-def _starts(plant: Plant, task: Task, transient: Solution, s: PeriodicSettings, cancel: threading.Event | None,
-            say: Callable[[str], None]) -> list[LocalSearch]:
-    """One local search per distinct transient optimum that has a steady cycle, from its settled state."""
+def _starts(plant: Plant, task: Task, transient: Solution, extra: list[np.ndarray], s: PeriodicSettings,
+            cancel: threading.Event | None, say: Callable[[str], None]) -> list[LocalSearch]:
+    """One local search per distinct transient optimum (best first), then per ``extra`` point (30,), that has a
+    steady cycle, each from its settled state."""
     order = task.fourier_order
     constraints, check = constraint_matrix(order), constraint_matrix(order, FINE_FACTOR)
     ranked = sorted(zip(transient.start_costs, transient.start_optima, strict=True), key=lambda item: item[0])
-    chosen: list[np.ndarray] = []
-    for _, x in ranked:
-        if all(np.linalg.norm(x - other) > DISTINCT for other in chosen):
-            chosen.append(x)
+    chosen: list[tuple[str, np.ndarray]] = []
+    for origin, x in [("the transient optimum", x) for _, x in ranked] + [("the continuation", x) for x in extra]:
+        if all(np.linalg.norm(x - other) > DISTINCT for _, other in chosen):
+            chosen.append((origin, x))
     searches = []
-    for k, x in enumerate(chosen):
+    for k, (origin, x) in enumerate(chosen):
         excitation = Excitation.from_linear(task.frequency, x.reshape(2, -1), task.amplitude)
         settled = task.simulate(plant, excitation, t_end=s.settle_cycles * task.period).state(-1).array
         objective = PeriodicObjective(plant, task, settled, cancel)
         search = LocalSearch(objective, x, constraints, check, iterations=s.sqp_iterations, rounds=s.sqp_rounds,
                              tolerance=s.tolerance, relaxed=True, index=k, step_bound=STEP_BOUND)
         if search.J >= NO_CYCLE_COST:
-            say(f"start {k + 1}: the transient optimum has no steady cycle; dropped")
+            say(f"start {k + 1}: {origin} has no steady cycle; dropped")
             continue
-        say(f"start {k + 1}: the transient optimum's own steady cycle has J = {search.J:.6g}")
+        say(f"start {k + 1}: {origin}'s own steady cycle has J = {search.J:.6g}")
         searches.append(search)
     return searches

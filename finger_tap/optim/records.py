@@ -94,6 +94,10 @@ class CaseRecord:
     J_spread: float
     flexor: tuple[float, ...] = field(repr=False)  #: paper form [A0, A1..AK, B1..BK]
     extensor: tuple[float, ...] = field(repr=False)
+    #: J reached from each start of the solve (empty in files written before they were kept)
+    start_costs: tuple[float, ...] = field(default=(), repr=False)
+    #: each start's optimum as ``start_costs``: the linear form of both muscles, flexor first (2 (2K + 1) values)
+    start_optima: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
 
     #: The columns of the report's case tables, in order.
     COLUMNS: ClassVar[tuple[str, ...]] = (
@@ -113,22 +117,39 @@ class CaseRecord:
     def to_json(self) -> dict[str, Any]:
         """The study.json entry."""
         doc: dict[str, Any] = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                               if f.name not in ("flexor", "extensor")}
+                               if f.name not in self._SERIES}
         doc["coefficients"] = {"flexor": list(self.flexor), "extensor": list(self.extensor)}
+        doc["starts_found"] = [{"J": J, "linear": list(x)}
+                               for J, x in zip(self.start_costs, self.start_optima, strict=True)]
         return doc
+
+    _SERIES: ClassVar[tuple[str, ...]] = ("flexor", "extensor", "start_costs", "start_optima")
 
     @classmethod
     def from_json(cls, doc: Any, where: str) -> CaseRecord:
-        """A study.json entry, every field checked."""
+        """A study.json entry, every field checked (``starts_found`` may be missing: files written before it)."""
         doc = _mapping(doc, where)
-        values = _fields_of(cls, doc, where, skip=("flexor", "extensor"))
+        values = _fields_of(cls, doc, where, skip=cls._SERIES)
         coefficients = _mapping(doc.get("coefficients"), f"{where}.coefficients")
         for name in ("flexor", "extensor"):
             c = coefficients.get(name)
             if not isinstance(c, list) or len(c) < 3 or len(c) % 2 == 0:
                 raise StudyFileError(f"{where}.coefficients.{name} must be a list of 2K + 1 numbers")
             values[name] = tuple(_number(v, f"{where}.coefficients.{name}") for v in c)
-        return cls(**values)
+        starts = doc.get("starts_found", [])
+        if not isinstance(starts, list):
+            raise StudyFileError(f"{where}.starts_found must be a list of {{J, linear}} mappings")
+        size = 2 * len(values["flexor"])
+        costs, optima = [], []
+        for k, start in enumerate(starts):
+            at = f"{where}.starts_found[{k}]"
+            start = _mapping(start, at)
+            linear = start.get("linear")
+            if not isinstance(linear, list) or len(linear) != size:
+                raise StudyFileError(f"{at}.linear must be a list of {size} numbers (both muscles' linear form)")
+            costs.append(_number(start.get("J"), f"{at}.J"))
+            optima.append(tuple(_number(v, f"{at}.linear") for v in linear))
+        return cls(**values, start_costs=tuple(costs), start_optima=tuple(optima))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from finger_tap.model import Excitation, Plant, State, TimeGrid
+from finger_tap.optim.case_metrics import recorded_solution
 from finger_tap.optim.criteria import saturated
 from finger_tap.optim.cycle import CycleError, PeriodMap
 from finger_tap.optim.floquet import stability
@@ -139,9 +140,12 @@ def run_steady(plant: Plant, task: Task, plan: SteadyPlan, results: StudyResults
         below = [r for r in part.records if r.frequency < frequency]
         initial = below[-1].excitation() if below else None
         say(f"steady state {frequency:g} Hz" + (f" (from {below[-1].frequency:g} Hz's cycle)" if below else ""))
+        sweep_case = results.at("sweep", frequency)
+        transient = None if sweep_case is None else recorded_solution(sweep_case)
         tic = time.perf_counter()
         try:
-            solution = optimize_periodic(plant, case_task, settings=plan.settings, initial=initial)
+            solution = optimize_periodic(plant, case_task, settings=plan.settings, initial=initial,
+                                         transient=transient)
         except CycleError as exc:
             say(f"    {exc}: the steady sweep ends here")
             break
