@@ -18,11 +18,13 @@ from finger_tap.optim.parametrization_records import FreeRecord, Parametrization
 from finger_tap.optim.parametrization_report import equal_cost_frequency, limits, section
 from finger_tap.optim.parametrization_study import (
     ORDERS,
+    FreeSolves,
     ParametrizationPlan,
     fourier_projection,
     open_part,
     order_start,
     run_parametrization,
+    solve_free,
     with_order,
 )
 from finger_tap.optim.records import StudyFileError, StudyResults
@@ -179,6 +181,43 @@ def test_interrupted_comparison_resumes_and_reports(tmp_path):
     assert "## Parametrization: Fourier series against free excitations" in report
     assert (tmp_path / "parametrization.png").stat().st_size > 10_000
     assert section(StudyResults({"quick": True})) == []
+
+
+def _unclocked(records: list[FreeRecord]) -> list[FreeRecord]:
+    return [dataclasses.replace(r, solve_seconds=0.0) for r in records]
+
+
+@pytest.mark.slow
+def test_free_solves_beside_the_cases_are_the_sequential_ones_and_an_interruption_keeps_the_finished(tmp_path):
+    plant = default_plant()
+    plan = ParametrizationPlan(frequencies=(3.0, 5.0, 7.0), amplitude=0.31, base_order=7, orders=(),
+                               order_frequencies=(), warm_start_frequencies=(), mesh=MeshSettings.quick(),
+                               fourier_settings=TINY, quick=True)
+    sequential = _unclocked([solve_free(plant, TASK, plan, f) for f in plan.frequencies])
+    path = tmp_path / "study.json"
+    results, lines = StudyResults({"quick": True}), []
+    with FreeSolves(plant, TASK, plan, results, path, lines.append) as free:
+        optimize(plant, TASK.replace(frequency=4.0), settings=TINY)  # a Fourier case meanwhile, on the same cores
+        free.collect()
+    # bit for bit the solves one after another, in the plan's order, in study.json and said as they are added
+    assert _unclocked(results.parametrization.free) == sequential
+    assert _unclocked(StudyResults.read(path).parametrization.free) == sequential
+    said = [line for line in lines if line.startswith("[parametrization")]
+    assert said == [f"[parametrization {k}/3] free {f:g} Hz (beside the Fourier cases)"
+                    for k, f in enumerate(plan.frequencies, 1)]
+    assert lines[-1].startswith("parametrization comparison: 3 free solves beside the Fourier cases")
+
+    # Ctrl-C once the first has finished: it is kept, the rest solved on resume, to the same records
+    path = tmp_path / "interrupted.json"
+    with pytest.raises(KeyboardInterrupt), FreeSolves(plant, TASK, plan, StudyResults({"quick": True}), path,
+                                                       print) as free:
+        first = free._pending[0][1].result()
+        raise KeyboardInterrupt
+    free._pool.shutdown(wait=True)  # the solve that was running ends by itself
+    kept = _unclocked(StudyResults.read(path).parametrization.free)
+    assert kept[0] == _unclocked([first])[0] == sequential[0] and kept == sequential[:len(kept)] and len(kept) < 3
+    resumed = run_parametrization(plant, TASK, plan, StudyResults.read(path), path, print)
+    assert _unclocked(resumed.parametrization.free) == sequential
 
 
 def test_a_solve_without_the_feedforward_guess_needs_a_start():

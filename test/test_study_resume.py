@@ -13,7 +13,7 @@ import pytest
 from finger_tap.model import Excitation, default_plant
 from finger_tap.model.excitation import BOUND_TOLERANCE
 from finger_tap.optim import SolveSettings, default_task
-from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults
+from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults, write_json
 from finger_tap.optim.study import StudyPlan, open_results, run_cases
 from finger_tap.optim.study_outputs import finish
 
@@ -49,13 +49,15 @@ def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
     path = tmp_path / "study.json"
     problem = default_plant(), default_task()
     with pytest.raises(KeyboardInterrupt):
-        run_cases(*problem, tiny_plan(), path, Interrupt(at_case=3))
+        run_cases(*problem, tiny_plan(), open_results(path, tiny_plan(), overwrite=False, say=print), path,
+                  Interrupt(at_case=3))
     partial = json.loads(path.read_text())
     assert [r["frequency"] for r in partial["sweep"]] == [3.0, 5.0]
     assert partial["mass_50"] == [] and not (tmp_path / "study.json.tmp").exists()
 
     sink = Interrupt(at_case=99)
-    results = run_cases(*problem, tiny_plan(), path, sink)
+    results = run_cases(*problem, tiny_plan(), open_results(path, tiny_plan(), overwrite=False, say=sink), path,
+                        sink)
     assert sink.lines[0].startswith("resuming") and "2 of 6 cases already done" in sink.lines[0]
     assert sink.lines[1].startswith("[3/6] mass_50 2 Hz")
     assert [r.to_json() for r in results.cases["sweep"]] == partial["sweep"]  # not re-solved
@@ -123,6 +125,15 @@ def test_study_file_round_trip(tmp_path):
     results.write(tmp_path / "study.json")
     again = StudyResults.read(tmp_path / "study.json")
     assert again == results
+
+
+def test_a_write_cut_short_leaves_the_file_as_it_was_and_no_temporary_file(tmp_path):
+    path = tmp_path / "study.json"
+    write_json(path, {"plan": {"quick": True}})
+    with pytest.raises(TypeError):  # fails half-way through the document, as Ctrl-C or a full disk would
+        write_json(path, {"plan": {"quick": True}, "sweep": [1.0, object()]})
+    assert json.loads(path.read_text()) == {"plan": {"quick": True}}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.json"]
 
 
 def test_the_starts_optima_round_trip_and_are_checked(tmp_path):

@@ -34,10 +34,10 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
-    from finger_tap.optim.parametrization_study import ParametrizationPlan, run_parametrization
+    from finger_tap.optim.parametrization_study import FreeSolves, ParametrizationPlan, run_parametrization
     from finger_tap.optim.records import StudyResults
     from finger_tap.optim.steady_study import SteadyPlan, run_steady
-    from finger_tap.optim.study import StudyPlan, run_cases
+    from finger_tap.optim.study import StudyPlan, open_results, run_cases
     from finger_tap.optim.study_outputs import finish
 
     if args.seed < 0:
@@ -54,11 +54,14 @@ def run(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
+    path = out / "study.json"
+    comparison = ParametrizationPlan.make(plan, task)
     try:
-        results = run_cases(plant, task, plan, out / "study.json", say, overwrite=args.overwrite)
-        run_parametrization(plant, task, ParametrizationPlan.make(plan, task), results, out / "study.json", say,
-                            overwrite=args.overwrite)
-        run_steady(plant, task, SteadyPlan.make(plan), results, out / "study.json", say)
+        results = open_results(path, plan, overwrite=args.overwrite, say=say)
+        with FreeSolves(plant, task, comparison, results, path, say, overwrite=args.overwrite) as free:
+            run_cases(plant, task, plan, results, path, say, after_case=free.collect)
+        run_parametrization(plant, task, comparison, results, path, say, overwrite=args.overwrite)
+        run_steady(plant, task, SteadyPlan.make(plan), results, path, say)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise

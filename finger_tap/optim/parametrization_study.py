@@ -34,6 +34,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -198,16 +199,27 @@ def _record(plant: Plant, task: Task, solution: Solution) -> CaseRecord:
     return case_record(plant, task, solution, mass_scale=1.0, specific_tension=REFERENCE_TENSION)
 
 
+def solve_free(plant: Plant, task: Task, plan: ParametrizationPlan, frequency: float) -> FreeRecord:
+    """The record of the free-control solve at ``frequency`` (it reads and writes nothing shared)."""
+    plant, task = Case("sweep", frequency, plan.amplitude).problem(plant, task)
+    return free_record(optimize_free(plant, task, settings=plan.mesh))
+
+
+def free_summary(record: FreeRecord) -> str:
+    """One line on a free solve."""
+    return (f"J = {record.J:.4g} (collocation {record.J_collocation:.4g}), {record.intervals} intervals, "
+            f"IPOPT {record.ipopt_status}, mesh test {'passed' if record.mesh_converged else 'FAILED'}, "
+            f"{record.solve_seconds:.1f} s")
+
+
 def solve_step(plant: Plant, task: Task, plan: ParametrizationPlan, step: Step, results: StudyResults) -> str:
     """Solve one step, add its record to ``results.parametrization``; returns a one-line summary."""
     part = results.parametrization
-    plant, task = Case("sweep", step.frequency, plan.amplitude).problem(plant, task)
     if step.kind == "free":
-        record = free_record(optimize_free(plant, task, settings=plan.mesh))
+        record = solve_free(plant, task, plan, step.frequency)
         part.add_free(record)
-        return (f"J = {record.J:.4g} (collocation {record.J_collocation:.4g}), {record.intervals} intervals, "
-                f"IPOPT {record.ipopt_status}, mesh test {'passed' if record.mesh_converged else 'FAILED'}, "
-                f"{record.solve_seconds:.1f} s")
+        return free_summary(record)
+    plant, task = Case("sweep", step.frequency, plan.amplitude).problem(plant, task)
     if step.kind == "order":
         task = task.replace(fourier_order=step.order)
         start = order_start(results, part, step.frequency, step.order, plan.base_order)
@@ -247,6 +259,63 @@ def open_part(results: StudyResults, plan: ParametrizationPlan, path: Path, *, o
     return fresh
 
 
+class FreeSolves:
+    """The comparison's free solves, run in one worker thread beside the study's Fourier cases, which they need
+    nothing of (a context manager).
+
+    IPOPT and the compiled passes release the GIL, and the Fourier solves leave part of the second core idle:
+    measured, the 36 cases and the 12 free solves together in 62 s wall, the cases alone in 58-60 s, the free
+    solves alone in 40 s. The worker only solves: the thread that calls :meth:`collect` adds each finished
+    record to the results, in the plan's order, and writes study.json, so nothing shared is touched by two
+    threads. Leaving the ``with`` block early (Ctrl-C) cancels the solves not started and keeps the finished
+    ones; the one running ends first (an IPOPT call cannot be interrupted: seconds).
+    """
+
+    def __init__(self, plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
+                 say: Callable[[str], None], *, overwrite: bool = False):
+        results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
+        self.results, self.path, self.say = results, path, say
+        self.total = len(plan.steps())
+        steps = [s for s in plan.steps() if s.kind == "free" and not s.done(results.parametrization)]
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="free-solves")
+        self._pending = [(step, self._pool.submit(solve_free, plant, task, plan, step.frequency)) for step in steps]
+        self._solved = 0
+
+    def __enter__(self) -> FreeSolves:
+        return self
+
+    def __exit__(self, kind, *_) -> None:
+        if kind is None:
+            self.collect(wait=True)
+            self._pool.shutdown()
+            return
+        # left early: the solves not started are dropped, the finished ones kept (the rest is solved on resume)
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        while self._pending and self._pending[0][1].done() and not self._pending[0][1].cancelled() \
+                and self._pending[0][1].exception() is None:
+            self._add(*self._pending.pop(0))
+
+    def collect(self, *, wait: bool = False) -> None:
+        """Add each free solve finished so far (with ``wait``: every one, waiting for them) to the results, in the
+        plan's order, writing study.json after each."""
+        tic = time.perf_counter()
+        while self._pending and (wait or self._pending[0][1].done()):
+            self._add(*self._pending.pop(0))
+        if wait and self._solved:
+            self.say(f"parametrization comparison: {self._solved} free solves beside the Fourier cases, "
+                     f"{time.perf_counter() - tic:.0f} s waited for after them")
+            self._solved = 0
+
+    def _add(self, step: Step, future: Future) -> None:
+        record = future.result()
+        part = self.results.parametrization
+        part.add_free(record)
+        self.results.write(self.path)
+        self._solved += 1
+        self.say(f"[parametrization {len(part.free)}/{self.total}] {step.label()} (beside the Fourier cases)")
+        self.say(f"    {free_summary(record)}")
+
+
 def run_parametrization(plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
                         say: Callable[[str], None], *, overwrite: bool = False) -> StudyResults:
     """Solve every step of ``plan`` not yet in ``results`` (the study's, its cases done), writing ``path``
@@ -259,7 +328,7 @@ def run_parametrization(plant: Plant, task: Task, plan: ParametrizationPlan, res
     steps = plan.steps()
     todo = [s for s in steps if not s.done(results.parametrization)]
     if len(todo) < len(steps):
-        say(f"parametrization comparison: resuming, {len(steps) - len(todo)} of {len(steps)} solves already done")
+        say(f"parametrization comparison: {len(steps) - len(todo)} of {len(steps)} solves already done")
     tic = time.perf_counter()
     for k, step in enumerate(todo):
         say(f"[parametrization {len(steps) - len(todo) + k + 1}/{len(steps)}] {step.label()}")

@@ -287,13 +287,18 @@ class StudyResults:
 
 
 def write_json(path: Path, document: Mapping[str, Any]) -> None:
-    """Write JSON atomically: a temporary file beside ``path``, flushed to disk, then renamed over it."""
+    """Write JSON atomically: a temporary file beside ``path``, flushed to disk, then renamed over it; a write cut
+    short (Ctrl-C, a full disk) leaves ``path`` as it was and removes the temporary file."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(document, f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            json.dump(document, f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def backup(path: Path) -> Path:

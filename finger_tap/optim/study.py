@@ -183,10 +183,11 @@ def solve_case(plant: Plant, task: Task, case: Case, results: StudyResults, sett
     return case_record(plant, task, solution, mass_scale=case.mass_scale, specific_tension=case.specific_tension)
 
 
-def run_cases(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callable[[str], None], *,
-              overwrite: bool = False) -> StudyResults:
-    """Solve every case not yet in ``path`` (study.json), writing after each; returns the results."""
-    results = open_results(path, plan, overwrite=overwrite, say=say)
+def run_cases(plant: Plant, task: Task, plan: StudyPlan, results: StudyResults, path: Path,
+              say: Callable[[str], None], *, after_case: Callable[[], None] | None = None) -> StudyResults:
+    """Solve every case of ``plan`` not yet in ``results`` (:func:`open_results` of ``path``), writing ``path``
+    (study.json) after each, then calling ``after_case`` (the study collects the free solves running beside the
+    cases there); returns the results."""
     cases = plan.cases()
     todo = [c for c in cases if not any(c.matches(r) for r in results.cases[c.group])]
     if len(todo) < len(cases):
@@ -204,6 +205,8 @@ def run_cases(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callab
         spent.append(time.perf_counter() - tic)
         say(f"    J = {record.J:.4g}, rms error {record.rms_error_deg:.2f} deg, "
             f"max u_ext {record.max_u_extensor:.3f}, {record.solve_seconds:.1f} s")
+        if after_case is not None:
+            after_case()
     if todo:
         say(f"Fourier cases: {len(todo)} solves in {time.perf_counter() - start:.0f} s")
     return results
