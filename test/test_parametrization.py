@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -18,9 +19,9 @@ from finger_tap.optim.parametrization_records import FreeRecord, Parametrization
 from finger_tap.optim.parametrization_report import equal_cost_frequency, limits, section
 from finger_tap.optim.parametrization_study import (
     ORDERS,
-    FreeSolves,
     ParametrizationPlan,
     fourier_projection,
+    free_solves,
     open_part,
     order_start,
     run_parametrization,
@@ -196,7 +197,7 @@ def test_free_solves_beside_the_cases_are_the_sequential_ones_and_an_interruptio
     sequential = _unclocked([solve_free(plant, TASK, plan, f) for f in plan.frequencies])
     path = tmp_path / "study.json"
     results, lines = StudyResults({"quick": True}), []
-    with FreeSolves(plant, TASK, plan, results, path, lines.append) as free:
+    with free_solves(plant, TASK, plan, results, path, lines.append) as free:
         optimize(plant, TASK.replace(frequency=4.0), settings=TINY)  # a Fourier case meanwhile, on the same cores
         free.collect()
     # bit for bit the solves one after another, in the plan's order, in study.json and said as they are added
@@ -205,17 +206,20 @@ def test_free_solves_beside_the_cases_are_the_sequential_ones_and_an_interruptio
     said = [line for line in lines if line.startswith("[parametrization")]
     assert said == [f"[parametrization {k}/3] free {f:g} Hz (beside the Fourier cases)"
                     for k, f in enumerate(plan.frequencies, 1)]
-    assert lines[-1].startswith("parametrization comparison: 3 free solves beside the Fourier cases")
 
-    # Ctrl-C once the first has finished: it is kept, the rest solved on resume, to the same records
+    # Ctrl-C once the first has been taken: it is in the file, the rest is solved on resume, to the same records
     path = tmp_path / "interrupted.json"
-    with pytest.raises(KeyboardInterrupt), FreeSolves(plant, TASK, plan, StudyResults({"quick": True}), path,
-                                                       print) as free:
-        first = free._pending[0][1].result()
+    interrupted = StudyResults({"quick": True})
+    with pytest.raises(KeyboardInterrupt), free_solves(plant, TASK, plan, interrupted, path, print) as free:
+        deadline = time.monotonic() + 120
+        while not interrupted.parametrization.free:  # polls for the first record, no fixed wait
+            assert time.monotonic() < deadline
+            free.collect()
+            time.sleep(0.01)
         raise KeyboardInterrupt
-    free._pool.shutdown(wait=True)  # the solve that was running ends by itself
+    free.join()  # the solve that was running ends by itself, dropped
     kept = _unclocked(StudyResults.read(path).parametrization.free)
-    assert kept[0] == _unclocked([first])[0] == sequential[0] and kept == sequential[:len(kept)] and len(kept) < 3
+    assert kept[0] == sequential[0] and kept == sequential[:len(kept)] and len(kept) < 3
     resumed = run_parametrization(plant, TASK, plan, StudyResults.read(path), path, print)
     assert _unclocked(resumed.parametrization.free) == sequential
 

@@ -10,12 +10,11 @@ from finger_tap.commands.common import add_params_argument, problem_from, writab
 
 HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
 DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific tension), "
-               "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes), then the comparison of "
-               "the Fourier series with free excitations (collocation; resumable too), the steady-state part "
-               "(periodic optima from 2 Hz up, continued until the cycle saturates or loses stability; resumable), "
-               "the activation frequency "
-               "response, figures and REPORT.md. A study.json of another plan is never overwritten "
-               "unless --overwrite, which keeps it as a .bak.")
+               "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes); the comparison of "
+               "the Fourier series with free excitations (collocation; resumable too; its free solves beside the "
+               "cases); the steady-state part (periodic optima from 2 Hz up, continued until the cycle saturates "
+               "or loses stability; resumable); then the activation frequency response, figures and REPORT.md. "
+               "A study.json of another plan is never overwritten unless --overwrite, which keeps it as a .bak.")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -34,11 +33,10 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
-    from finger_tap.optim.parametrization_study import FreeSolves, ParametrizationPlan, run_parametrization
     from finger_tap.optim.records import StudyResults
-    from finger_tap.optim.steady_study import SteadyPlan, run_steady
-    from finger_tap.optim.study import StudyPlan, open_results, run_cases
+    from finger_tap.optim.study import StudyPlan
     from finger_tap.optim.study_outputs import finish
+    from finger_tap.optim.study_run import run_study
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
@@ -54,14 +52,8 @@ def run(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
-    path = out / "study.json"
-    comparison = ParametrizationPlan.make(plan, task)
     try:
-        results = open_results(path, plan, overwrite=args.overwrite, say=say)
-        with FreeSolves(plant, task, comparison, results, path, say, overwrite=args.overwrite) as free:
-            run_cases(plant, task, plan, results, path, say, after_case=free.collect)
-        run_parametrization(plant, task, comparison, results, path, say, overwrite=args.overwrite)
-        run_steady(plant, task, SteadyPlan.make(plan), results, path, say)
+        results = run_study(plant, task, plan, out / "study.json", say, overwrite=args.overwrite)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise

@@ -33,8 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,6 +42,7 @@ import numpy as np
 
 from finger_tap.model import Excitation, Plant
 from finger_tap.model.excitation import fourier_basis
+from finger_tap.optim.beside import Beside
 from finger_tap.optim.case_metrics import case_record
 from finger_tap.optim.feasibility import repair
 from finger_tap.optim.free_control import FreeSolution, MeshSettings, optimize_free
@@ -259,61 +259,32 @@ def open_part(results: StudyResults, plan: ParametrizationPlan, path: Path, *, o
     return fresh
 
 
-class FreeSolves:
-    """The comparison's free solves, run in one worker thread beside the study's Fourier cases, which they need
-    nothing of (a context manager).
+def free_solves(plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
+                say: Callable[[str], None], *, overwrite: bool = False) -> Beside[tuple[Step, FreeRecord]]:
+    """The comparison's free solves not yet in ``results``, in a worker thread beside the study's Fourier cases,
+    which they need nothing of (:class:`~finger_tap.optim.beside.Beside`); each finished one is added to
+    ``results.parametrization`` and written to ``path`` where it is taken, in the plan's order, as
+    :func:`run_parametrization` would.
 
-    IPOPT and the compiled passes release the GIL, and the Fourier solves leave part of the second core idle:
-    measured, the 36 cases and the 12 free solves together in 62 s wall, the cases alone in 58-60 s, the free
-    solves alone in 40 s. The worker only solves: the thread that calls :meth:`collect` adds each finished
-    record to the results, in the plan's order, and writes study.json, so nothing shared is touched by two
-    threads. Leaving the ``with`` block early (Ctrl-C) cancels the solves not started and keeps the finished
-    ones; the one running ends first (an IPOPT call cannot be interrupted: seconds).
+    Measured: the 36 cases and the 12 free solves together in 62 s wall, the cases alone in 58-60 s, the
+    free solves alone in 40 s (docs/COLLOCATION.md).
     """
+    results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
+    steps = [s for s in plan.steps() if s.kind == "free" and not s.done(results.parametrization)]
+    total = len(plan.steps())
 
-    def __init__(self, plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
-                 say: Callable[[str], None], *, overwrite: bool = False):
-        results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
-        self.results, self.path, self.say = results, path, say
-        self.total = len(plan.steps())
-        steps = [s for s in plan.steps() if s.kind == "free" and not s.done(results.parametrization)]
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="free-solves")
-        self._pending = [(step, self._pool.submit(solve_free, plant, task, plan, step.frequency)) for step in steps]
-        self._solved = 0
+    def produce() -> Iterator[tuple[Step, FreeRecord]]:
+        for step in steps:
+            yield step, solve_free(plant, task, plan, step.frequency)
 
-    def __enter__(self) -> FreeSolves:
-        return self
+    def take(item: tuple[Step, FreeRecord]) -> None:
+        step, record = item
+        results.parametrization.add_free(record)
+        results.write(path)
+        say(f"[parametrization {len(results.parametrization.free)}/{total}] {step.label()} (beside the Fourier cases)")
+        say(f"    {free_summary(record)}")
 
-    def __exit__(self, kind, *_) -> None:
-        if kind is None:
-            self.collect(wait=True)
-            self._pool.shutdown()
-            return
-        # left early: the solves not started are dropped, the finished ones kept (the rest is solved on resume)
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        while self._pending and self._pending[0][1].done() and not self._pending[0][1].cancelled() \
-                and self._pending[0][1].exception() is None:
-            self._add(*self._pending.pop(0))
-
-    def collect(self, *, wait: bool = False) -> None:
-        """Add each free solve finished so far (with ``wait``: every one, waiting for them) to the results, in the
-        plan's order, writing study.json after each."""
-        tic = time.perf_counter()
-        while self._pending and (wait or self._pending[0][1].done()):
-            self._add(*self._pending.pop(0))
-        if wait and self._solved:
-            self.say(f"parametrization comparison: {self._solved} free solves beside the Fourier cases, "
-                     f"{time.perf_counter() - tic:.0f} s waited for after them")
-            self._solved = 0
-
-    def _add(self, step: Step, future: Future) -> None:
-        record = future.result()
-        part = self.results.parametrization
-        part.add_free(record)
-        self.results.write(self.path)
-        self._solved += 1
-        self.say(f"[parametrization {len(part.free)}/{self.total}] {step.label()} (beside the Fourier cases)")
-        self.say(f"    {free_summary(record)}")
+    return Beside(produce, take, "free-solves")
 
 
 def run_parametrization(plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
