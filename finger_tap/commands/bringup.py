@@ -127,7 +127,8 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
     The simulator comes first: the bring-up waits for its joint_states before starting the rest.
     The motion starts once ``listeners`` joint_states subscribers are matched (the simulator's
     ``wait_for_listeners``). The simulator takes the task from the generator's schedule. With ``recorder`` (its node
-    name) the simulator and the generator wait for it (:mod:`finger_tap.nodes.recorder_link`).
+    name) the simulator, the generator and the optimizer's ``tracking_cost`` wait for it
+    (:mod:`finger_tap.nodes.recorder_link`).
     """
     link = {"wait_for_recorder": recorder} if recorder else {}
     return [
@@ -139,7 +140,7 @@ def node_processes(*, params_file: str, frequency: float, coefficients: str | No
         NodeProcess("optimizer", {"use_sim_time": True, "frequency": frequency, "closed_loop": closed_loop,
                                   "replan_every": replan_every, "replan_lead": 0.9 * replan_every / frequency,
                                   "solve_on_start": coefficients is None, "quick": quick,
-                                  "output_file": str(Path(run_dir) / "coefficients.yaml")}, params_file),
+                                  "output_file": str(Path(run_dir) / "coefficients.yaml"), **link}, params_file),
     ]
 
 

@@ -54,6 +54,7 @@ from finger_tap.loop.live_cost import LiveCost
 from finger_tap.loop.playback import Playback
 from finger_tap.model import Plant, save_coefficients
 from finger_tap.nodes.common import FingerTapNode, main_for
+from finger_tap.nodes.recorder_link import RecorderLink
 from finger_tap.optim import Cancelled, SolveSettings, optimize
 from finger_tap.optim.cycle import CycleError
 from finger_tap.optim.periodic import PeriodicSettings, optimize_periodic
@@ -119,6 +120,7 @@ class Optimizer(FingerTapNode):
                             "0.9 replan_every periods)", unit="s", low=0.01, high=10.0)
         margin = self.declare("replan_margin", 0.01, "closed loop: a plan published later than this before its "
                               "boundary is late (dropped)", unit="s", low=0.0, high=1.0)
+        self.recorder = RecorderLink(self)
         self.parameters_done()
         if margin >= lead:
             raise InputError(f"node 'optimizer': 'replan_margin' ({margin:g} s) must be below 'replan_lead' "
@@ -290,10 +292,13 @@ class Optimizer(FingerTapNode):
         self._muscle_now = muscles
 
     def publish_cost(self) -> None:
-        """Timer: take the samples that came since the last tick; publish ``tracking_cost`` once a window is full."""
+        """Timer: take the samples that came since the last tick; publish ``tracking_cost`` once a window is full
+        and a recorder asked for (``wait_for_recorder``) subscribes to it (a lockstep motion fills its first window
+        within a wall second, before discovery may have matched the recorder: its first costs were not recorded)."""
         for subscription in self.streams:
             take_waiting(subscription, subscription.callback)
-        if (cost := self.live.cost(self.playing or self.task_, self.cost_cycles)) is not None:
+        cost = self.live.cost(self.playing or self.task_, self.cost_cycles)
+        if cost is not None and self.recorder.listens(self.cost_pub):
             self.cost_pub.publish(cost_message(*cost))
 
     # -- closed loop ----------------------------------------------------------------------------

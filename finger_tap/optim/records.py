@@ -99,6 +99,8 @@ class CaseRecord:
     #: each start's optimum as ``start_costs``: the linear form of both muscles, flexor first (2 (2K + 1) values)
     start_optima: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
 
+    #: The fields study.json keeps as lists (``coefficients``, ``starts_found``), not as one number each.
+    _SERIES: ClassVar[tuple[str, ...]] = ("flexor", "extensor", "start_costs", "start_optima")
     #: The columns of the report's case tables, in order.
     COLUMNS: ClassVar[tuple[str, ...]] = (
         "frequency", "J", "J1", "J2", "tracking_share", "max_u_flexor", "max_u_extensor", "mean_a_flexor",
@@ -122,8 +124,6 @@ class CaseRecord:
         doc["starts_found"] = [{"J": J, "linear": list(x)}
                                for J, x in zip(self.start_costs, self.start_optima, strict=True)]
         return doc
-
-    _SERIES: ClassVar[tuple[str, ...]] = ("flexor", "extensor", "start_costs", "start_optima")
 
     @classmethod
     def from_json(cls, doc: Any, where: str) -> CaseRecord:
