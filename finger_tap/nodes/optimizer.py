@@ -120,7 +120,7 @@ class Optimizer(FingerTapNode):
                             "0.9 replan_every periods)", unit="s", low=0.01, high=10.0)
         margin = self.declare("replan_margin", 0.01, "closed loop: a plan published later than this before its "
                               "boundary is late (dropped)", unit="s", low=0.0, high=1.0)
-        self.recorder = RecorderLink(self)
+        self.recorder = RecorderLink(self, "tracking_cost is published once it subscribes to it")
         self.parameters_done()
         if margin >= lead:
             raise InputError(f"node 'optimizer': 'replan_margin' ({margin:g} s) must be below 'replan_lead' "

@@ -74,11 +74,11 @@ def parse_progress(text: str) -> dict[str, int] | None:
 class RecorderLink:
     """A node's side of the recorder handshake (see the module docstring)."""
 
-    def __init__(self, node: FingerTapNode) -> None:
+    def __init__(self, node: FingerTapNode, waits: str = "the first samples wait until it subscribes to this "
+                 "node's topics, and in lockstep /clock waits until it has taken the states") -> None:
+        """``waits``: what of the node waits for the recorder, for the parameter's description."""
         self.node = node
-        self.name = node.declare("wait_for_recorder", "", "node name of a recorder: the first samples wait until "
-                                 "it subscribes to this node's topics, and in lockstep /clock waits until it has "
-                                 "taken the states ('' = no recorder)")
+        self.name = node.declare("wait_for_recorder", "", f"node name of a recorder: {waits} ('' = no recorder)")
         self._listening = not self.name
         self._given_up = not self.name
         self._sent = 0
