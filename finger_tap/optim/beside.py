@@ -50,23 +50,30 @@ class Beside(Generic[T]):
         finally:
             self._items.put(_END)
 
+    def _next(self, wait: bool) -> tuple[bool, object] | None:
+        """The worker's next entry (finished, item or exception), waiting for it if ``wait``; None when none is
+        ready or the worker has ended."""
+        if self._ended:
+            return None
+        try:
+            entry = self._items.get(block=wait)
+        except queue.Empty:
+            return None
+        if entry is _END:
+            self._ended = True
+            return None
+        return entry
+
     def collect(self, *, wait: bool = False) -> bool:
         """Take the items finished so far (with ``wait``: all of them, until the worker ends); returns whether the
         worker has ended and every item is taken."""
-        while not self._ended:
-            try:
-                entry = self._items.get(block=wait)
-            except queue.Empty:
-                return False
-            if entry is _END:
-                self._ended = True
-                break
+        while (entry := self._next(wait)) is not None:
             finished, value = entry
             if not finished:
                 self._ended = True
                 raise value
             self._take(value)
-        return True
+        return self._ended
 
     def join(self) -> None:
         """Wait until the worker thread has ended (after leaving the block early: its last item is dropped)."""
@@ -80,11 +87,5 @@ class Beside(Generic[T]):
             self.collect(wait=True)
             return
         self._stop.set()
-        while not self._ended:  # the items finished before the exception; not one that fails
-            try:
-                entry = self._items.get(block=False)
-            except queue.Empty:
-                return
-            if entry is _END or not entry[0]:
-                return
+        while (entry := self._next(wait=False)) is not None and entry[0]:  # finished before the exception
             self._take(entry[1])
