@@ -53,7 +53,7 @@ def _passes(td: TaskDerivatives, linear: np.ndarray, repeats: int) -> dict[str, 
     u = np.ascontiguousarray(td.basis @ linear.T)
     x0, dx0 = td.start(linear)
     states = np.empty((td.n_steps + 1, 6))
-    args = (td.packed, u, td.step, x0, td.theta_d, td.amplitude, states)
+    args = (td.packed, u, td.step, x0, td.theta_d, td.amplitude, states, td.effort_weight, np.inf)
     _, _, partials, substeps = _record(*args)
     sens = np.empty((td.n_steps + 1, 3, dx0.shape[1]))
     return {

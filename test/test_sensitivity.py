@@ -123,7 +123,7 @@ def _rising(td: TaskDerivatives, linear: np.ndarray) -> np.ndarray:
     u = np.ascontiguousarray(td.basis @ linear.reshape(2, -1).T)
     x0, _ = td.start(linear)
     states = np.empty((td.n_steps + 1, 6))
-    partials = _record(PACKED, u, td.step, x0, td.theta_d, td.amplitude, states)[2]
+    partials = _record(PACKED, u, td.step, x0, td.theta_d, td.amplitude, states, td.effort_weight, math.inf)[2]
     t1, t2 = P.muscle.activation_time_constant, P.muscle.deactivation_time_constant
     assert states[:, 2:4].max() < 0.88
     return partials[:, [4, 6]] > 1.0 / math.sqrt(t1 * t2)
@@ -163,11 +163,36 @@ def test_recording_pass_is_the_simulator_bit_for_bit(stiff):
     x0 = stiff_start if stiff else _static_start(PACKED, 0.0, 2 * math.pi * 6.0 * 0.31, *u[0])
     simulated, recorded = np.empty((grid.n_steps + 1, 6)), np.empty((grid.n_steps + 1, 6))
     costs = _integrate(PACKED, u, grid.step, x0, theta_d, 0.31, simulated, 1)
-    j1, j2, partials, substeps = _record(PACKED, u, grid.step, x0, theta_d, 0.31, recorded)
+    j1, j2, partials, substeps = _record(PACKED, u, grid.step, x0, theta_d, 0.31, recorded, 0.1, math.inf)
     assert np.all(np.isfinite(simulated))
     assert (j1, j2) == costs
     assert np.array_equal(simulated, recorded)
     assert partials.shape == (4 * substeps.sum(), 13) and (substeps.max() > 1) == stiff
+
+
+def test_a_pass_cut_off_stops_where_its_cost_passes_the_cutoff_with_the_full_pass_prefix():
+    """The cost so far only grows; the pass stops at the first step past the cutoff, its J1 and J2 the
+    full pass's sums up to that step (lower bounds), its states the full pass's up to there; a cutoff at
+    or above the full J changes nothing."""
+    td = TaskDerivatives.of(P, default_task().replace(frequency=6.0))
+    linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
+    full = td.record(linear)
+    assert full.complete
+    for fraction in (0.05, 0.5, 0.9):
+        cutoff = fraction * full.cost
+        cut = td.record(linear, cutoff=cutoff)
+        k = cut.substeps.size
+        assert not cut.complete and 0 < k < td.n_steps
+        assert cutoff < cut.cost <= full.cost and cut.effort <= full.effort and cut.tracking <= full.tracking
+        assert np.array_equal(cut.states[: k + 1], full.states[: k + 1])
+        shorter = TaskDerivatives(td.packed, td.step, td.basis[: 2 * k - 1], td.theta_d[:k], td.amplitude,
+                                  td.effort_weight, td.theta0, td.omega0).record(linear)
+        # the cost of the steps before k, over the whole horizon, is still at or below the cutoff
+        assert shorter.cost <= cutoff * td.n_steps / (k - 1)
+        with pytest.raises(ValueError, match="cut off"):
+            td.gradient(cut)
+    same = td.record(linear, cutoff=full.cost)
+    assert same.complete and same.cost == full.cost and np.array_equal(same.partials, full.partials)
 
 
 # --- partials of the model's scalar functions -------------------------------------------------------------

@@ -88,13 +88,19 @@ def _grown(partials, rows):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _record(p, u, h, x0, theta_d, amplitude, states):
+def _record(p, u, h, x0, theta_d, amplitude, states, effort_weight, cutoff):
     """Forward pass over the grid, as :func:`~finger_tap.model.simulation._integrate` computes it.
 
     u (2n+1, 2) excitations at half steps, theta_d (n+1,) rad, x0 (6,) start state; fills
     ``states`` (n+1, 6). Returns (J1, J2, stage Jacobians (4 sum(m), 13), substeps per step (n,)).
+
+    The pass stops after the first step k at which the cost so far, ``effort_weight`` J1 + (1 -
+    ``effort_weight``) J2 of the steps up to k over the whole horizon, exceeds ``cutoff`` (``inf``: never):
+    J1 and J2 are then those partial sums (lower bounds of the full ones: every term is >= 0), the
+    substeps (k + 1,) say how far it went, and ``states`` beyond row k + 1 are unset.
     """
     n = (u.shape[0] - 1) // 2
+    t_end = n * h
     partials = np.empty((4 * n, N_PARTIALS))
     substeps = np.empty(n, dtype=np.int64)
     x0_, x1, x2, x3, x4, x5 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]
@@ -141,7 +147,8 @@ def _record(p, u, h, x0, theta_d, amplitude, states):
         j2 += 0.5 * h * (t_prev + tr)
         e_prev = e
         t_prev = tr
-    t_end = n * h
+        if effort_weight * (j1 / t_end) + (1.0 - effort_weight) * (j2 / t_end) > cutoff:
+            return j1 / t_end, j2 / t_end, partials[:row], substeps[: k + 1]
     return j1 / t_end, j2 / t_end, partials[:row], substeps
 
 

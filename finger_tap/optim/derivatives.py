@@ -12,6 +12,7 @@ Coefficients are the linear form (2, 2K+1), rows flexor, extensor (:mod:`finger_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,7 +54,12 @@ class RecordingPass:
     start_jacobian: np.ndarray = field(repr=False)  #: d x0 / dc (6, 2 (2K+1)); zero for an explicit start
     states: np.ndarray = field(repr=False)  #: (n+1, 6) on the step grid
     partials: np.ndarray = field(repr=False)  #: stage Jacobians (4 sum(m), 13)
-    substeps: np.ndarray = field(repr=False)  #: RK4 substeps per step (n,)
+    substeps: np.ndarray = field(repr=False)  #: RK4 substeps per step (n,), fewer if the pass was cut off
+
+    @property
+    def complete(self) -> bool:
+        """Whether the pass ran to the horizon's end (else it stopped at its cutoff, and its J are partial sums)."""
+        return self.substeps.size == self.states.shape[0] - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,17 +124,23 @@ class TaskDerivatives:
         x0 = _static_start(self.packed, self.theta0, self.omega0, u0[0], u0[1])
         return x0, np.kron(start_sensitivity(self.packed, x0, u0[0], u0[1]), self.basis[0])
 
-    def record(self, linear: np.ndarray, x0: np.ndarray | None = None) -> RecordingPass:
+    def record(self, linear: np.ndarray, x0: np.ndarray | None = None, cutoff: float = math.inf) -> RecordingPass:
         """One recording pass at coefficients (2, 2K+1) from x0 (6,) or the default start: J1, J2, J
-        (the simulator's numbers) and what :meth:`gradient` needs."""
+        (the simulator's numbers) and what :meth:`gradient` needs.
+
+        With a finite ``cutoff`` the pass stops once J so far exceeds it (a line-search trial whose J only
+        has to be known to be above a threshold): the result is then not :attr:`RecordingPass.complete`,
+        its J a lower bound above ``cutoff``.
+        """
         u = self.excitations(linear)
         if x0 is None:
             x0, dx0 = self.start(linear)
         else:
             x0, dx0 = np.ascontiguousarray(x0, dtype=float).reshape(6), np.zeros((6, self.size))
         states = np.empty((self.n_steps + 1, 6))
-        j1, j2, partials, substeps = _record(self.packed, u, self.step, x0, self.theta_d, self.amplitude, states)
         mu = self.effort_weight
+        j1, j2, partials, substeps = _record(self.packed, u, self.step, x0, self.theta_d, self.amplitude, states,
+                                             mu, float(cutoff))
         return RecordingPass(j1, j2, mu * j1 + (1.0 - mu) * j2, dx0, states, partials, substeps)
 
     def cost_gradient(self, linear: np.ndarray, x0: np.ndarray | None = None) -> CostGradient:
@@ -137,6 +149,8 @@ class TaskDerivatives:
 
     def gradient(self, run: RecordingPass) -> CostGradient:
         """J1, J2, J and their gradients at a recorded coefficient set, by the adjoint pass over ``run``."""
+        if not run.complete:
+            raise ValueError("the gradient of a recording pass cut off before the horizon's end")
         lam, ubar = _adjoint(run.partials, run.substeps, self.step, run.states, self.theta_d, self.amplitude)
         n_coef = self.basis.shape[1]
         # dJ/dc = basis' dJ/du per muscle, plus the start's dependence on u(0)

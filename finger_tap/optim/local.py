@@ -11,7 +11,9 @@ see docs/OPTIMIZATION.md.)
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import minimize
@@ -134,6 +136,48 @@ class LocalSearch:
         self.done = True
 
 
+class _LineSearch:
+    """Where SLSQP's line search stands, so that a trial it is bound to reject is not simulated to the end.
+
+    SLSQP (Kraft's, as scipy's ``slsqp.c`` runs it) starts each line search at the point where it last
+    asked for the gradient, with merit t0 = J0 plus an L1 penalty of the violated constraints, and
+    h3 = g' s (the directional derivative along the step s so far, less that penalty). After a trial with
+    merit increase h1 = t - t0 it stops if h1 <= h3 / 10 or the trial was its 11th; otherwise it scales the
+    step by max(h3 / (2 (h3 - h1)), 0.1). Once h1 >= -4 h3 that factor is 0.1 whatever h1 is: any J
+    above J0 + 4 |h3| leads to the same next step, so the recording pass may stop as soon as J so far
+    passes it (it only grows). Where the start violates a constraint (its penalty is SLSQP's, not known
+    here) nothing is cut; the margins cover the rounding of SLSQP's own sums. The path, the iterates and
+    the optimum are the same as with every trial simulated to the end (``test_optim_local.py``).
+    """
+
+    LAST_CUT_TRIAL = 10  #: the 11th trial is taken whatever its J: its J must be exact
+    RELATIVE_MARGIN = 1e-6
+    ABSOLUTE_MARGIN = 1e-12  #: relative to J0
+
+    def __init__(self, least_slack: Callable[[np.ndarray], float]):
+        self.least_slack = least_slack  #: the smallest constraint value at z, as SLSQP evaluates it
+        self.z0: np.ndarray | None = None
+        self.J0 = math.nan
+        self.g0 = np.empty(0)
+        self.trials = 0
+        self.feasible = False
+
+    def start(self, z: np.ndarray, J: float, g: np.ndarray) -> None:
+        """SLSQP took z (J, gradient g in z): its next line search starts here."""
+        self.z0, self.J0, self.g0, self.trials = z.copy(), J, g, 0
+        self.feasible = self.least_slack(z) >= 0.0
+
+    def cutoff(self, z: np.ndarray) -> float:
+        """The J above which the trial z is rejected with the step cut by 10 (``inf``: its J must be exact)."""
+        self.trials += 1
+        if self.z0 is None or not self.feasible or self.trials > self.LAST_CUT_TRIAL:
+            return math.inf
+        slope = float(self.g0 @ (z - self.z0))
+        if not slope < 0.0:
+            return math.inf
+        return self.J0 + 4.0 * (-slope) * (1.0 + self.RELATIVE_MARGIN) + self.ABSOLUTE_MARGIN * abs(self.J0)
+
+
 def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, lower: float,
                  iterations: int, deadline: float | None = None,
                  step_bound: float | None = None) -> tuple[np.ndarray, int, Scaling]:
@@ -154,20 +198,26 @@ def _slsqp_round(objective: Objective, x: np.ndarray, constraints: np.ndarray, l
     ]
     # SLSQP asks for J at every trial point of its line search and for the gradient only at the point it
     # takes: the recording pass gives J, the adjoint pass over the same record the gradient when asked
-    last: dict[bytes, tuple[float, RecordingPass]] = {}
+    # (a trial above its line search's cutoff is only known to be above it: exact is False)
+    last: dict[bytes, tuple[float, RecordingPass, bool]] = {}
+    search = _LineSearch(lambda z: min(bounds[0]["fun"](z).min(initial=0.0), bounds[1]["fun"](z).min(initial=0.0)))
 
-    def record(z: np.ndarray) -> tuple[float, RecordingPass]:
+    def record(z: np.ndarray, cutoff: float = math.inf) -> tuple[float, RecordingPass]:
         key = z.tobytes()
-        if key not in last:
+        if key not in last or (cutoff == math.inf and not last[key][2]):
             last.clear()
-            last[key] = objective.recorded_cost(scaling.to_x(z))
-        return last[key]
+            J, run = objective.recorded_cost(scaling.to_x(z), cutoff)
+            last[key] = (J, run, J <= cutoff)
+        return last[key][:2]
 
     def cost(z: np.ndarray) -> float:
-        return record(z)[0]
+        return record(z, search.cutoff(z))[0]
 
     def gradient(z: np.ndarray) -> np.ndarray:
-        return scaling.matrix.T @ objective.gradient(record(z)[1])
+        J, run = record(z)
+        g = scaling.matrix.T @ objective.gradient(run)
+        search.start(z, J, g)
+        return g
 
     def halt(intermediate_result) -> None:  # scipy passes the iterate; the clock decides
         if deadline is not None and time.perf_counter() >= deadline:

@@ -15,6 +15,7 @@ simulation itself (:class:`~finger_tap.optim.derivatives.TaskDerivatives`).
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -92,10 +93,12 @@ class Objective:
         J, run = self.recorded_cost(x)
         return J, self.gradient(run)
 
-    def recorded_cost(self, x: np.ndarray) -> tuple[float, RecordingPass]:
-        """J(x) (30,) by the recording pass, whose record :meth:`gradient` turns into dJ/dx when asked."""
+    def recorded_cost(self, x: np.ndarray, cutoff: float = math.inf) -> tuple[float, RecordingPass]:
+        """J(x) (30,) by the recording pass, whose record :meth:`gradient` turns into dJ/dx when asked; with a
+        finite ``cutoff``, a pass whose J exceeds it may stop early and return a lower bound above it
+        (:meth:`TaskDerivatives.record <finger_tap.optim.derivatives.TaskDerivatives.record>`)."""
         self._count(x)
-        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), self._x0)
+        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), self._x0, cutoff)
         return run.cost, run
 
     def gradient(self, run: RecordingPass) -> np.ndarray:

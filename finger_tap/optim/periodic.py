@@ -20,6 +20,7 @@ cycles of open-loop play, which is close to that optimum's own steady cycle.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -109,17 +110,18 @@ class PeriodicObjective:
             x = self.period_map.derivatives.record(linear, x).states[-1].copy()  # the end state, no adjoint
         return x
 
-    def recorded_cost(self, x: np.ndarray) -> tuple[float, tuple | None]:
+    def recorded_cost(self, x: np.ndarray, cutoff: float = math.inf) -> tuple[float, tuple | None]:
         """J of the steady cycle of x (30,) (:data:`NO_CYCLE_COST` if it has none) and what :meth:`gradient`
-        needs: the cycle and the recording pass from its start."""
+        needs: the cycle and the recording pass from its start, which may stop once J exceeds ``cutoff``
+        (as :meth:`Objective.recorded_cost <finger_tap.optim.objective.Objective.recorded_cost>`)."""
         try:
             found = self.cycle(x)
         except CycleError:
             self.failures += 1
             return NO_CYCLE_COST, None
         self.simulations += 1
-        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), found.start)
-        if run.cost < self.best_cost:
+        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), found.start, cutoff)
+        if run.complete and run.cost < self.best_cost:
             self.best_cost, self.guess = run.cost, found.start
         return run.cost, (found, run)
 
