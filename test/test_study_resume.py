@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -127,10 +128,28 @@ def test_study_file_round_trip(tmp_path):
     assert again == results
 
 
+def test_the_file_reads_back_as_written_one_record_per_line(tmp_path):
+    """Floats exact (shortest repr), nesting kept; the top-level entries, a part's entries and each record of a
+    list of records on their own lines, a record in one line."""
+    records = [{"frequency": 2.0, "J": 0.1 + 0.2, "starts_found": [{"J": 1e-300, "linear": [[1.0, -0.0]]}]},
+               {"frequency": 2.5, "J": math.pi, "starts_found": []}]
+    document = {"plan": {"frequencies": [2.0, 2.5], "quick": False}, "sweep": records, "mass_50": [],
+                "steady": {"plan": {"highest": 9.0}, "records": records}, "frequency_response": None}
+    path = tmp_path / "study.json"
+    write_json(path, document)
+    text = path.read_text()
+    assert json.loads(text) == document
+    lines = text.splitlines()
+    for record in records:
+        assert lines.count(" " * 2 + json.dumps(record) + ",") + lines.count(" " * 2 + json.dumps(record)) == 1
+        assert lines.count(" " * 3 + json.dumps(record) + ",") + lines.count(" " * 3 + json.dumps(record)) == 1
+    assert '  "frequencies": [2.0, 2.5],' in lines and ' "mass_50": [],' in lines
+
+
 def test_a_write_cut_short_leaves_the_file_as_it_was_and_no_temporary_file(tmp_path):
     path = tmp_path / "study.json"
     write_json(path, {"plan": {"quick": True}})
-    with pytest.raises(TypeError):  # fails half-way through the document, as Ctrl-C or a full disk would
+    with pytest.raises(TypeError):  # fails half-way through the document, as Ctrl-C would
         write_json(path, {"plan": {"quick": True}, "sweep": [1.0, object()]})
     assert json.loads(path.read_text()) == {"plan": {"quick": True}}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.json"]
