@@ -35,7 +35,7 @@ def test_bad_torques_are_counted_and_a_good_one_moves_the_finger(loop, tmp_path)
     wrong_joint.name = ["wrist"]
     pub.publish(wrong_joint)
     t0 = int(observer.stamps[-1]) + 300_000_000  # 0.3 s ahead of what the observer has seen
-    pub.publish(torque_message(0.2, t0))
+    pub.publish(torque_message(1.0, t0))
     pub.publish(torque_message(0.0, t0 + 20_000_000))
     wait_motion(observer, group, 1.5)
     statuses = group.stop(signal.SIGINT)
@@ -48,7 +48,9 @@ def test_bad_torques_are_counted_and_a_good_one_moves_the_finger(loop, tmp_path)
     assert np.all(np.diff(stamps) == 1_000_000), "joint_states every 1 ms throughout"
     before = (stamps > t0 - 200_000_000) & (stamps <= t0)
     during = (stamps > t0) & (stamps <= t0 + 20_000_000)
-    # 0.2 N m for 20 ms is an impulse of 6.8 rad/s on the finger's inertia; the muscles' own swing is smaller
+    # 1 N m for 20 ms is an impulse of 34 rad/s on the finger's inertia. The muscles' own motion spans up to 11 rad/s
+    # of omega in 20 ms at 6 Hz, against the push at some phases: simulated at every phase 2 ms apart over 0.3-1 s,
+    # this bound then holds by 11 rad/s or more (0.2 N m, as before, failed it by up to 3.4 rad/s)
     assert np.ptp(omega[during]) > np.ptp(omega[before]) / 10 + 2.0
 
 

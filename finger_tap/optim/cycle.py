@@ -14,13 +14,13 @@ max |P(x) - x| / scale is below :data:`TOLERANCE`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from finger_tap.model import Plant
 from finger_tap.model.simulation import SimulationError
-from finger_tap.optim.derivatives import TaskDerivatives
+from finger_tap.optim.derivatives import RecordingPass, TaskDerivatives
 from finger_tap.optim.task import Task
 
 #: Periodicity a cycle is solved to: max over the six states of |x(T) - x(0)| / scale (scales: :func:`state_scale`).
@@ -50,6 +50,7 @@ class Cycle:
     d_coefficients: np.ndarray  #: dx(T)/dc (6, 2 (2K+1)) at x*, start held fixed
     error: float  #: max |x(T) - x*| / scale at the returned x*
     iterations: int  #: Newton iterations taken
+    run: RecordingPass = field(repr=False)  #: the recording pass over the period from x*: its J1, J2 and J
 
     def start_sensitivity(self) -> np.ndarray:
         """dx*/dc (6, 2 (2K+1)): how the cycle's start moves with the coefficients, (I - M)^-1 dx(T)/dc."""
@@ -81,7 +82,7 @@ class PeriodMap:
         error = self.residual(jac.state, x)
         for iteration in range(MAX_ITERATIONS + 1):
             if error <= tolerance:
-                return Cycle(x, jac.d_start, jac.d_coefficients, error, iteration)
+                return Cycle(x, jac.d_start, jac.d_coefficients, error, iteration, jac.run)
             if iteration == MAX_ITERATIONS:
                 break
             try:

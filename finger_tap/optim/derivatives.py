@@ -69,6 +69,7 @@ class EndStateJacobian:
     state: np.ndarray  #: x(t_end) (6,)
     d_start: np.ndarray  #: dx(t_end)/dx0 (6, 6) (the monodromy matrix over a period)
     d_coefficients: np.ndarray  #: dx(t_end)/dc (6, 2 (2K+1)), start held fixed
+    run: RecordingPass = field(repr=False)  #: the recording pass from x0 the tangent pass ran over (J1, J2, J)
 
 
 class TaskDerivatives:
@@ -192,4 +193,5 @@ class TaskDerivatives:
         S = np.zeros((6, n + 6))
         S[:, n:] = np.eye(6)
         _tangent(run.partials, run.substeps, self.basis, self.step, S, np.empty((0, 3, n + 6)))
-        return EndStateJacobian(state=run.states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy())
+        return EndStateJacobian(state=run.states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy(),
+                                run=run)

@@ -112,16 +112,16 @@ class PeriodicObjective:
 
     def recorded_cost(self, x: np.ndarray, cutoff: float = math.inf) -> tuple[float, tuple | None]:
         """J of the steady cycle of x (30,) (:data:`NO_CYCLE_COST` if it has none) and what :meth:`gradient`
-        needs: the cycle and the recording pass from its start, which may stop once J exceeds ``cutoff``
-        (as :meth:`Objective.recorded_cost <finger_tap.optim.objective.Objective.recorded_cost>`)."""
+        needs: the cycle and the recording pass from its start (the Newton solve's last, so J costs no pass of
+        its own; ``cutoff``, the interface of :meth:`Objective.recorded_cost
+        <finger_tap.optim.objective.Objective.recorded_cost>`, has nothing left to cut)."""
         try:
             found = self.cycle(x)
         except CycleError:
             self.failures += 1
             return NO_CYCLE_COST, None
-        self.simulations += 1
-        run = self.derivatives.record(np.asarray(x, dtype=float).reshape(2, -1), found.start, cutoff)
-        if run.complete and run.cost < self.best_cost:
+        run = found.run
+        if run.cost < self.best_cost:
             self.best_cost, self.guess = run.cost, found.start
         return run.cost, (found, run)
 
