@@ -501,6 +501,27 @@ def test_period_map_jacobian(frequency, path, coefficient_step):
     assert _relative(jac.d_coefficients / STATE_SCALE[:, None], fd_c / STATE_SCALE[:, None]) < 1e-6
 
 
+@pytest.mark.parametrize("stiff", [False, True])
+def test_the_start_directions_alone_and_the_coefficient_jacobian_later_are_the_full_pass_bit_for_bit(stiff):
+    """Newton's iterations for the steady cycle follow only the six start directions; the coefficient columns come
+    later from the same run. Each column's arithmetic is its own: both are the 36-column pass's to the last bit
+    (the 6 Hz optimum over one period, and a stiff start with substeps)."""
+    linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
+    if stiff:
+        grid = TimeGrid.make(0.05, 5e-3)
+        td = TaskDerivatives(PACKED, grid.step, fourier_basis(6.0, grid.stage_times, 7),
+                             _desired_angle(grid.stage_times[::2], 0.31, 6.0), 0.31, 0.1, 0.0, 0.0)
+        x0 = np.array([0.0, 0.0, 0.5, 0.5, 0.25, 0.1])
+    else:
+        td = _one_period(6.0)
+        x0 = _end_state(td, linear, td.start(linear)[0])
+    full = td.end_state_jacobian(linear, x0)
+    start_only = td.end_state_jacobian(linear, x0, coefficients=False)
+    assert start_only.d_coefficients is None and (start_only.run.substeps.max() > 1) == stiff
+    assert np.array_equal(start_only.d_start, full.d_start) and np.array_equal(start_only.state, full.state)
+    assert np.array_equal(td.coefficient_jacobian(start_only.run), full.d_coefficients)
+
+
 def test_substeps_are_differentiated_with_their_count_fixed():
     """A stiff start (slack extensor tendon, stretched fibre) with 5 ms steps: 8 substeps at first."""
     grid = TimeGrid.make(0.05, 5e-3)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from finger_tap.optim.task import Task
 
 #: Periodicity a cycle is solved to: max over the six states of |x(T) - x(0)| / scale (scales: :func:`state_scale`).
 TOLERANCE = 1e-10
-#: Newton iterations at most (each a recording and a tangent pass over one period).
+#: Newton iterations at most (each a recording pass and a tangent pass in the six start directions over one period).
 MAX_ITERATIONS = 30
 #: Step halvings per Newton iteration before it gives up.
 MAX_HALVINGS = 12
@@ -47,10 +48,16 @@ class Cycle:
 
     start: np.ndarray  #: x* (6,), SI, STATE_NAMES order
     monodromy: np.ndarray  #: M = dx(T)/dx0 (6, 6) at x*
-    d_coefficients: np.ndarray  #: dx(T)/dc (6, 2 (2K+1)) at x*, start held fixed
     error: float  #: max |x(T) - x*| / scale at the returned x*
     iterations: int  #: Newton iterations taken
     run: RecordingPass = field(repr=False)  #: the recording pass over the period from x*: its J1, J2 and J
+    derivatives: TaskDerivatives = field(repr=False)  #: the one-period grid's
+
+    @cached_property
+    def d_coefficients(self) -> np.ndarray:
+        """dx(T)/dc (6, 2 (2K+1)) at x*, start held fixed: a tangent pass over ``run``, when first asked for (only
+        a gradient needs it; Newton's iterations need M alone)."""
+        return self.derivatives.coefficient_jacobian(self.run)
 
     def start_sensitivity(self) -> np.ndarray:
         """dx*/dc (6, 2 (2K+1)): how the cycle's start moves with the coefficients, (I - M)^-1 dx(T)/dc."""
@@ -82,7 +89,7 @@ class PeriodMap:
         error = self.residual(jac.state, x)
         for iteration in range(MAX_ITERATIONS + 1):
             if error <= tolerance:
-                return Cycle(x, jac.d_start, jac.d_coefficients, error, iteration, jac.run)
+                return Cycle(x, jac.d_start, error, iteration, jac.run, self.derivatives)
             if iteration == MAX_ITERATIONS:
                 break
             try:
@@ -105,4 +112,5 @@ class PeriodMap:
     def _jacobian(self, linear: np.ndarray, x0: np.ndarray):
         self.passes += 1
         with np.errstate(all="ignore"):  # a state off the model's range gives NaN, which the caller rejects
-            return self.derivatives.end_state_jacobian(np.asarray(linear, dtype=float).reshape(2, -1), x0)
+            return self.derivatives.end_state_jacobian(np.asarray(linear, dtype=float).reshape(2, -1), x0,
+                                                       coefficients=False)

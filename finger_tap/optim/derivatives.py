@@ -68,7 +68,7 @@ class EndStateJacobian:
 
     state: np.ndarray  #: x(t_end) (6,)
     d_start: np.ndarray  #: dx(t_end)/dx0 (6, 6) (the monodromy matrix over a period)
-    d_coefficients: np.ndarray  #: dx(t_end)/dc (6, 2 (2K+1)), start held fixed
+    d_coefficients: np.ndarray | None  #: dx(t_end)/dc (6, 2 (2K+1)), start held fixed (None if not asked for)
     run: RecordingPass = field(repr=False)  #: the recording pass from x0 the tangent pass ran over (J1, J2, J)
 
 
@@ -186,12 +186,25 @@ class TaskDerivatives:
         R = np.concatenate([sens[:, 1] * effort[:, None], sens[:, 2] * effort[:, None], sens[:, 0] * tracking[:, None]])
         return r, R
 
-    def end_state_jacobian(self, linear: np.ndarray, x0: np.ndarray) -> EndStateJacobian:
-        """x(t_end) from the explicit start x0 (6,) and its Jacobians in x0 and the coefficients (tangent pass)."""
+    def end_state_jacobian(self, linear: np.ndarray, x0: np.ndarray, coefficients: bool = True) -> EndStateJacobian:
+        """x(t_end) from the explicit start x0 (6,) and its Jacobians in x0 and (if ``coefficients``) the
+        coefficients (tangent pass; without them it follows the six start directions only, a fifth of the work,
+        and :meth:`coefficient_jacobian` of its ``run`` gives the rest later, the same to the last bit)."""
         run = self.record(linear, x0)
+        if not coefficients:
+            S = np.eye(6)
+            _tangent(run.partials, run.substeps, np.empty((self.basis.shape[0], 0)), self.step, S,
+                     np.empty((0, 3, 6)))
+            return EndStateJacobian(state=run.states[-1].copy(), d_start=S, d_coefficients=None, run=run)
         n = self.size
         S = np.zeros((6, n + 6))
         S[:, n:] = np.eye(6)
         _tangent(run.partials, run.substeps, self.basis, self.step, S, np.empty((0, 3, n + 6)))
         return EndStateJacobian(state=run.states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy(),
                                 run=run)
+
+    def coefficient_jacobian(self, run: RecordingPass) -> np.ndarray:
+        """dx(t_end)/dc (6, 2 (2K+1)), the start held fixed, by a tangent pass over a recorded run (explicit start)."""
+        S = np.zeros((6, self.size))
+        _tangent(run.partials, run.substeps, self.basis, self.step, S, np.empty((0, 3, self.size)))
+        return S
