@@ -119,9 +119,10 @@ class TaskDerivatives:
         """u (2n+1, 2) on the stage grid of coefficients (2, 2K+1) or (2 (2K+1),)."""
         return np.ascontiguousarray(self.basis @ np.asarray(linear, dtype=float).reshape(2, -1).T)
 
-    def start(self, linear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The default start x0 (6,) of a coefficient set and d x0 / dc (6, 2 (2K+1))."""
-        u0 = self.excitations(linear)[0]
+    def start(self, linear: np.ndarray, u: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The default start x0 (6,) of a coefficient set and d x0 / dc (6, 2 (2K+1)); ``u``: its
+        :meth:`excitations`, if already computed."""
+        u0 = (self.excitations(linear) if u is None else u)[0]
         x0 = _static_start(self.packed, self.theta0, self.omega0, u0[0], u0[1])
         return x0, np.kron(start_sensitivity(self.packed, x0, u0[0], u0[1]), self.basis[0])
 
@@ -135,7 +136,7 @@ class TaskDerivatives:
         """
         u = self.excitations(linear)
         if x0 is None:
-            x0, dx0 = self.start(linear)
+            x0, dx0 = self.start(linear, u)
         else:
             x0, dx0 = np.ascontiguousarray(x0, dtype=float).reshape(6), np.zeros((6, self.size))
         states = np.empty((self.n_steps + 1, 6))
