@@ -291,7 +291,7 @@ def json_lines(value: Any, depth: int = 0) -> str:
     own lines, and so the items of every list of objects down to the third level; each of those in one line.
 
     Everything but the line breaks is json's C encoder (``json.dump`` with ``indent`` runs the pure-Python one:
-    the study's 1 MB study.json, written after every record, took 60-160 ms a write, now 20-30 ms).
+    the study's 1 MB study.json, written after every record, took 70 ms a write, now 27-42 ms).
     """
     pad, inner = " " * depth, " " * (depth + 1)
     if isinstance(value, Mapping) and value and depth < 2:
