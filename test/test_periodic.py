@@ -53,6 +53,17 @@ def test_the_open_loop_run_settles_on_the_cycle_newton_finds(cycle_6hz):
     assert math.degrees(TASK.amplitude * math.sqrt(steady.tracking)) == pytest.approx(3.87, abs=0.02)
 
 
+def test_the_cycle_carries_the_pass_from_its_start_and_its_coefficient_jacobian(cycle_6hz):
+    """J of a cycle comes from the Newton solve's last recording pass and dx(T)/dc from a tangent pass over it:
+    both what a pass of their own from x* gives, to the last bit."""
+    period_map = PeriodMap(PLANT, TASK)
+    own = period_map.derivatives.end_state_jacobian(EXCITATION.linear, cycle_6hz.start)
+    assert cycle_6hz.run.complete and cycle_6hz.run.cost == own.run.cost
+    assert np.array_equal(cycle_6hz.run.states, own.run.states)
+    assert np.array_equal(cycle_6hz.monodromy, own.d_start)
+    assert np.array_equal(cycle_6hz.d_coefficients, own.d_coefficients)
+
+
 def test_monodromy_matches_central_differences_of_the_simulator(cycle_6hz):
     scale = state_scale(PLANT, TASK)
     fd = np.empty((6, 6))
