@@ -34,7 +34,7 @@ from finger_tap.model.muscle import (
     static_fiber_length,
     static_fiber_length_slope,
 )
-from finger_tap.model.sensitivity import _record, start_sensitivity
+from finger_tap.model.sensitivity import _record, _tangent, start_sensitivity
 from finger_tap.model.simulation import _integrate
 from finger_tap.model.state import _static_start
 from finger_tap.optim import BatchSimulator, default_task
@@ -504,7 +504,7 @@ def test_period_map_jacobian(frequency, path, coefficient_step):
 @pytest.mark.parametrize("stiff", [False, True])
 def test_the_start_directions_alone_and_the_coefficient_jacobian_later_are_the_full_pass_bit_for_bit(stiff):
     """Newton's iterations for the steady cycle follow only the six start directions; the coefficient columns come
-    later from the same run. Each column's arithmetic is its own: both are the 36-column pass's to the last bit
+    later from the same run. Each column's arithmetic is its own: both are one 36-column pass's to the last bit
     (the 6 Hz optimum over one period, and a stiff start with substeps)."""
     linear = load_coefficients(CONFIG / "coefficients_6hz.yaml").linear
     if stiff:
@@ -515,11 +515,16 @@ def test_the_start_directions_alone_and_the_coefficient_jacobian_later_are_the_f
     else:
         td = _one_period(6.0)
         x0 = _end_state(td, linear, td.start(linear)[0])
-    full = td.end_state_jacobian(linear, x0)
+    run = td.record(linear, x0)
+    n = td.size
+    full = np.zeros((6, n + 6))  # one pass in all 36 directions: coefficients first, then the start's
+    full[:, n:] = np.eye(6)
+    _tangent(run.partials, run.substeps, td.basis, td.step, full, np.empty((0, 3, n + 6)))
     start_only = td.end_state_jacobian(linear, x0, coefficients=False)
     assert start_only.d_coefficients is None and (start_only.run.substeps.max() > 1) == stiff
-    assert np.array_equal(start_only.d_start, full.d_start) and np.array_equal(start_only.state, full.state)
-    assert np.array_equal(td.coefficient_jacobian(start_only.run), full.d_coefficients)
+    assert np.array_equal(start_only.d_start, full[:, n:]) and np.array_equal(start_only.state, run.states[-1])
+    assert np.array_equal(td.coefficient_jacobian(start_only.run), full[:, :n])
+    assert np.array_equal(td.end_state_jacobian(linear, x0).d_coefficients, full[:, :n])
 
 
 def test_substeps_are_differentiated_with_their_count_fixed():

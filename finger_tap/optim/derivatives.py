@@ -189,20 +189,14 @@ class TaskDerivatives:
 
     def end_state_jacobian(self, linear: np.ndarray, x0: np.ndarray, coefficients: bool = True) -> EndStateJacobian:
         """x(t_end) from the explicit start x0 (6,) and its Jacobians in x0 and (if ``coefficients``) the
-        coefficients (tangent pass; without them it follows the six start directions only, a fifth of the work,
-        and :meth:`coefficient_jacobian` of its ``run`` gives the rest later, the same to the last bit)."""
+        coefficients: a tangent pass in the six start directions, then (:meth:`coefficient_jacobian`) one in the
+        coefficient directions over the same run (each direction's arithmetic is its own: the same to the last
+        bit as one pass in all of them; a Newton step needs the first alone, a fifth of the work)."""
         run = self.record(linear, x0)
-        if not coefficients:
-            S = np.eye(6)
-            _tangent(run.partials, run.substeps, np.empty((self.basis.shape[0], 0)), self.step, S,
-                     np.empty((0, 3, 6)))
-            return EndStateJacobian(state=run.states[-1].copy(), d_start=S, d_coefficients=None, run=run)
-        n = self.size
-        S = np.zeros((6, n + 6))
-        S[:, n:] = np.eye(6)
-        _tangent(run.partials, run.substeps, self.basis, self.step, S, np.empty((0, 3, n + 6)))
-        return EndStateJacobian(state=run.states[-1].copy(), d_start=S[:, n:].copy(), d_coefficients=S[:, :n].copy(),
-                                run=run)
+        S = np.eye(6)
+        _tangent(run.partials, run.substeps, np.empty((self.basis.shape[0], 0)), self.step, S, np.empty((0, 3, 6)))
+        return EndStateJacobian(state=run.states[-1].copy(), d_start=S,
+                                d_coefficients=self.coefficient_jacobian(run) if coefficients else None, run=run)
 
     def coefficient_jacobian(self, run: RecordingPass) -> np.ndarray:
         """dx(t_end)/dc (6, 2 (2K+1)), the start held fixed, by a tangent pass over a recorded run (explicit start)."""
