@@ -20,7 +20,9 @@ from finger_tap.model import default_plant
 from finger_tap.optim import BatchSimulator, SolveSettings, default_task, optimize
 from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.records import StudyResults
-from finger_tap.optim.study import StudyPlan, run_cases
+from finger_tap.optim.schedule import run_parts
+from finger_tap.optim.study import FourierCases, StudyPlan
+from finger_tap.population.runner import dask_client
 
 #: J of seeds 0, 1, 2 by the solver before exact gradients (main at 9730934, finite differences).
 BEFORE = {
@@ -82,8 +84,10 @@ def sweep(settings: SolveSettings | None = None, label: str = "sweep") -> dict[f
     load = _load()
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        results = run_cases(default_plant(), default_task(), plan, StudyResults(plan.describe()),
-                            Path(tmp) / "study.json", lambda line: None)
+        results, path = StudyResults(plan.describe()), Path(tmp) / "study.json"
+        with dask_client() as client:  # as `finger-tap study` runs it: one single-threaded worker per core
+            run_parts(client, [FourierCases(default_plant(), default_task(), plan, results)], results, path,
+                      lambda line: None)
         wall = time.perf_counter() - start
     print(f"{label}, {len(results.cases['sweep'])} frequencies: {wall:.1f} s wall; load {load} -> {_load()}",
           flush=True)

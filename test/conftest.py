@@ -1,4 +1,4 @@
-"""Fixtures shared by the test modules that start ROS node processes."""
+"""Fixtures shared by test modules: ROS node processes on a domain of their own; an in-process Dask cluster."""
 
 from __future__ import annotations
 
@@ -32,3 +32,19 @@ def loop(request, monkeypatch, tmp_path):
         group.stop(signal.SIGKILL, grace=1.0)
         observer.close()
         rclpy.try_shutdown()
+
+
+@pytest.fixture
+def study_client():
+    """A ``distributed.Client`` of one in-process worker with two threads (real Dask scheduling, no process start-up:
+    the study's command runs its solves on worker processes, ``test_study_quick.py``).
+
+    One BLAS thread throughout, as a worker process has: each solve limits BLAS to one thread while it runs
+    (threadpoolctl), and those limits are process-wide, so two solves' limits in two threads that start and end at
+    different times undo each other, which changes SLSQP's rounding and so its optimum."""
+    from distributed import Client
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"), \
+            Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:
+        yield client

@@ -3,7 +3,6 @@
 import dataclasses
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -19,16 +18,16 @@ from finger_tap.optim.parametrization_records import FreeRecord, Parametrization
 from finger_tap.optim.parametrization_report import equal_cost_frequency, limits, section
 from finger_tap.optim.parametrization_study import (
     ORDERS,
+    Comparison,
     ParametrizationPlan,
     fourier_projection,
-    free_solves,
     open_part,
     order_start,
-    run_parametrization,
     solve_free,
     with_order,
 )
 from finger_tap.optim.records import StudyFileError, StudyResults
+from finger_tap.optim.schedule import run_parts
 from finger_tap.optim.study import StudyPlan
 from finger_tap.optim.study_outputs import finish
 
@@ -150,8 +149,14 @@ def test_a_comparison_of_another_plan_is_never_dropped_silently(tmp_path):
     assert len(list(tmp_path.glob("study.json.*.bak"))) == 1
 
 
+def _comparison(plant, plan, results, path, client, say):
+    """``plan``'s comparison, resumed from ``results``, run on ``client``."""
+    run_parts(client, [Comparison(plant, TASK, plan, results, path, say)], results, path, say)
+    return results
+
+
 @pytest.mark.slow
-def test_interrupted_comparison_resumes_and_reports(tmp_path):
+def test_interrupted_comparison_resumes_and_reports(tmp_path, study_client):
     path = tmp_path / "study.json"
     plant, task = default_plant(), TASK.replace(frequency=3.0)
     results = StudyResults({**StudyPlan.make(TASK, quick=True).describe(), "frequencies": [3.0]})
@@ -161,15 +166,17 @@ def test_interrupted_comparison_resumes_and_reports(tmp_path):
                                order_frequencies=(3.0,), warm_start_frequencies=(3.0,), mesh=MeshSettings.quick(),
                                fourier_settings=TINY, quick=True)
     with pytest.raises(KeyboardInterrupt):
-        run_parametrization(plant, TASK, plan, results, path, Interrupt(at_case="parametrization 2"))
+        _comparison(plant, plan, results, path, study_client, Interrupt(at_case=1))
     first = json.loads(path.read_text())["parametrization"]
-    assert len(first["free"]) == 1 and first["orders"] == []
+    # the free solve and the order 5 one are ready at once, the warm start waits for the free optimum
+    assert len(first["free"]) + len(first["orders"]) == 1 and first["warm_starts"] == []
 
-    sink = Interrupt(at_case="none")
-    again = run_parametrization(plant, TASK, plan, StudyResults.read(path), path, sink)
-    assert "1 of 3 solves already done" in sink.lines[0]
+    sink = Interrupt(at_case=99)
+    again = _comparison(plant, plan, StudyResults.read(path), path, study_client, sink)
+    assert sink.lines[0] == f"resuming {path}: 1 of 3 solves already done"
     part = again.parametrization
-    assert part.free[0].to_json() == first["free"][0]  # not re-solved
+    kept = first["free"] + first["orders"]
+    assert kept[0] in [r.to_json() for r in part.free + part.orders]  # not solved again
     sweep_J = again.cases["sweep"][0].J
     assert part.free[0].J < sweep_J  # the free problem contains the Fourier one (and this one had a tiny budget)
     assert part.free[0].ipopt_status == "Solve_Succeeded"
@@ -189,39 +196,21 @@ def _unclocked(records: list[FreeRecord]) -> list[FreeRecord]:
 
 
 @pytest.mark.slow
-def test_free_solves_beside_the_cases_are_the_sequential_ones_and_an_interruption_keeps_the_finished(tmp_path):
+def test_free_solves_side_by_side_are_the_ones_run_alone(tmp_path, study_client):
     plant = default_plant()
     plan = ParametrizationPlan(frequencies=(3.0, 5.0, 7.0), amplitude=0.31, base_order=7, orders=(),
                                order_frequencies=(), warm_start_frequencies=(), mesh=MeshSettings.quick(),
                                fourier_settings=TINY, quick=True)
-    sequential = _unclocked([solve_free(plant, TASK, plan, f) for f in plan.frequencies])
+    alone = _unclocked([solve_free(plant, TASK, plan, f) for f in plan.frequencies])
     path = tmp_path / "study.json"
-    results, lines = StudyResults({"quick": True}), []
-    with free_solves(plant, TASK, plan, results, path, lines.append) as free:
-        optimize(plant, TASK.replace(frequency=4.0), settings=TINY)  # a Fourier case meanwhile, on the same cores
-        free.collect()
-    # bit for bit the solves one after another, in the plan's order, in study.json and said as they are added
-    assert _unclocked(results.parametrization.free) == sequential
-    assert _unclocked(StudyResults.read(path).parametrization.free) == sequential
-    said = [line for line in lines if line.startswith("[parametrization")]
-    assert said == [f"[parametrization {k}/3] free {f:g} Hz (beside the Fourier cases)"
-                    for k, f in enumerate(plan.frequencies, 1)]
-
-    # Ctrl-C once the first has been taken: it is in the file, the rest is solved on resume, to the same records
-    path = tmp_path / "interrupted.json"
-    interrupted = StudyResults({"quick": True})
-    with pytest.raises(KeyboardInterrupt), free_solves(plant, TASK, plan, interrupted, path, print) as free:
-        deadline = time.monotonic() + 120
-        while not interrupted.parametrization.free:  # polls for the first record, no fixed wait
-            assert time.monotonic() < deadline
-            free.collect()
-            time.sleep(0.01)
-        raise KeyboardInterrupt
-    free.join()  # the solve that was running ends by itself, dropped
-    kept = _unclocked(StudyResults.read(path).parametrization.free)
-    assert kept[0] == sequential[0] and kept == sequential[:len(kept)] and len(kept) < 3
-    resumed = run_parametrization(plant, TASK, plan, StudyResults.read(path), path, print)
-    assert _unclocked(resumed.parametrization.free) == sequential
+    lines: list[str] = []
+    results = _comparison(plant, plan, StudyResults({"quick": True}), path, study_client, lines.append)
+    # bit for bit the solves one after another (two run at a time on the client's two threads), in study.json too
+    assert _unclocked(results.parametrization.free) == alone
+    assert _unclocked(StudyResults.read(path).parametrization.free) == alone
+    said = [line.split("] ", 1)[1].split(",")[0] for line in lines if line.startswith("[")]
+    assert sorted(said) == [f"parametrization: free {f:g} Hz" for f in plan.frequencies]
+    assert lines[-2].startswith("parametrization comparison: 3 solves, the last ")
 
 
 def test_a_solve_without_the_feedforward_guess_needs_a_start():

@@ -23,10 +23,15 @@ def test_quick_study_end_to_end(tmp_path):
                          timeout=300)
     assert res.returncode == 0, res.stderr
     assert time.perf_counter() - start < 300
-    assert "[1/10] sweep 2 Hz" in res.stdout and "left" in res.stdout
-    # each part says how long it took (the study's wall time is a target: docs/OPTIMIZATION.md)
-    for part in ("Fourier cases: 10 solves in ", "parametrization comparison: ", "steady state: "):
-        assert any(line.startswith(part) and line.endswith(" s") for line in res.stdout.splitlines()), part
+    lines = res.stdout.splitlines()
+    # one line per solve as it is done, with the time left; each part says when its last was done, the study how
+    # long its solves took (its wall time is a target: docs/OPTIMIZATION.md)
+    done = [line for line in lines if line.startswith("[")]
+    assert done[0].startswith("[1/") and "left" in done[0]
+    assert any("] sweep 2 Hz, A = 0.31 rad" in line for line in done)
+    for part in ("Fourier cases: 10 solves, the last ", "parametrization comparison: ", "steady state: "):
+        assert any(line.startswith(part) and line.endswith(" s into the study") for line in lines), part
+    assert any(line.startswith("study: ") and line.endswith(" s") for line in lines)
     doc = json.loads((tmp_path / "study.json").read_text())
     assert [r["frequency"] for r in doc["sweep"]] == [2.0, 4.0, 6.0, 7.0]
     two = doc["sweep"][0]

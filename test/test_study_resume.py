@@ -15,7 +15,8 @@ from finger_tap.model import Excitation, default_plant
 from finger_tap.model.excitation import BOUND_TOLERANCE
 from finger_tap.optim import SolveSettings, default_task
 from finger_tap.optim.records import GROUPS, StudyFileError, StudyResults, write_json
-from finger_tap.optim.study import StudyPlan, open_results, run_cases
+from finger_tap.optim.schedule import run_parts
+from finger_tap.optim.study import FourierCases, StudyPlan, open_results
 from finger_tap.optim.study_outputs import finish
 
 RECORD_KEYS = {"frequency", "amplitude", "mass_scale", "specific_tension", "J", "J1", "J2", "tracking_share",
@@ -32,8 +33,8 @@ def tiny_plan():
 
 
 class Interrupt:
-    """A progress sink that raises KeyboardInterrupt when the n-th case starts (the resume logic, in process; a
-    real Ctrl-C to a real study is :func:`test_ctrl_c_to_a_running_study_keeps_its_finished_cases`)."""
+    """A progress sink that raises KeyboardInterrupt when the n-th solve is said to be done (the resume logic, in
+    process; a real Ctrl-C to a real study is :func:`test_ctrl_c_to_a_running_study_keeps_its_finished_cases`)."""
 
     def __init__(self, at_case: int):
         self.at_case = at_case
@@ -45,24 +46,42 @@ class Interrupt:
             raise KeyboardInterrupt
 
 
+def _cases(path, client, say):
+    """The tiny plan's Fourier cases, resumed from ``path``, run on ``client``."""
+    problem = default_plant(), default_task()
+    results = open_results(path, tiny_plan(), overwrite=False, say=say)
+    run_parts(client, [FourierCases(*problem, tiny_plan(), results)], results, path, say)
+    return results
+
+
+def _unclocked(doc: dict) -> dict:
+    return {g: [{k: v for k, v in r.items() if k != "solve_seconds"} for r in doc[g]] for g in GROUPS}
+
+
 @pytest.mark.slow
-def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path):
+def test_interrupted_study_keeps_finished_cases_and_resumes(tmp_path, study_client):
     path = tmp_path / "study.json"
     problem = default_plant(), default_task()
+    sink = Interrupt(at_case=3)
     with pytest.raises(KeyboardInterrupt):
-        run_cases(*problem, tiny_plan(), open_results(path, tiny_plan(), overwrite=False, say=print), path,
-                  Interrupt(at_case=3))
+        _cases(path, study_client, sink)
     partial = json.loads(path.read_text())
-    assert [r["frequency"] for r in partial["sweep"]] == [3.0, 5.0]
-    assert partial["mass_50"] == [] and not (tmp_path / "study.json.tmp").exists()
+    kept = [(g, r["frequency"]) for g in GROUPS for r in partial[g]]
+    # the three said to be done are in the file (the third raised as it was said), the rest cancelled
+    assert len(kept) == 3 and (partial["sweep"] == [] or partial["sweep"][0]["frequency"] == 3.0), kept
+    assert sum(line.startswith("[") for line in sink.lines) == 3 and not (tmp_path / "study.json.tmp").exists()
 
     sink = Interrupt(at_case=99)
-    results = run_cases(*problem, tiny_plan(), open_results(path, tiny_plan(), overwrite=False, say=sink), path,
-                        sink)
-    assert sink.lines[0].startswith("resuming") and "2 of 6 cases already done" in sink.lines[0]
-    assert sink.lines[1].startswith("[3/6] mass_50 2 Hz")
-    assert [r.to_json() for r in results.cases["sweep"]] == partial["sweep"]  # not re-solved
-    assert "left" in sink.lines[3]  # time estimate once a case has been timed
+    results = _cases(path, study_client, sink)
+    assert sink.lines[0] == f"resuming {path}: 3 of 6 solves already done"
+    assert sink.lines[1].startswith("[4/6] ") and "left" in sink.lines[1]  # a time estimate once a solve is done
+    final = {g: [r.to_json() for r in results.cases[g]] for g in GROUPS}
+    for group in GROUPS:  # the finished ones are not solved again
+        assert all(r in final[group] for r in partial[group]), group
+    # and the study is the one run without the interruption, bit for bit
+    assert _unclocked(final) == _unclocked(json.loads(path.read_text()))
+    uninterrupted = _cases(tmp_path / "again.json", study_client, print)
+    assert _unclocked(final) == _unclocked({g: [r.to_json() for r in uninterrupted.cases[g]] for g in GROUPS})
 
     finish(*problem, results, tmp_path, sink)
     final = json.loads(path.read_text())
@@ -202,7 +221,8 @@ def _wait_for(proc: subprocess.Popen, done, timeout: float = 600) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
-    """SIGINT to a real ``finger-tap study`` while it solves its second case, then a rerun that resumes."""
+    """SIGINT to a real ``finger-tap study`` (its solves on two worker processes) once a case is done, then a rerun
+    that resumes."""
     path = tmp_path / "study.json"
 
     def cases() -> list[dict]:
@@ -212,7 +232,7 @@ def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
             return []
         return [r for g in GROUPS for r in doc.get(g, [])]
 
-    proc = _study(tmp_path)
+    proc = _study(tmp_path, "--workers", "2")
     try:
         _wait_for(proc, lambda: len(cases()) >= 1)
         proc.send_signal(signal.SIGINT)
@@ -224,18 +244,18 @@ def test_ctrl_c_to_a_running_study_keeps_its_finished_cases(tmp_path):
     assert proc.returncode in (130, -signal.SIGINT), (out, err)
     assert f"interrupted: finished cases are in {path}; rerun to resume" in err and "Traceback" not in err, err
     finished = cases()
-    assert [r["frequency"] for r in finished] == [2.0] and not (tmp_path / "study.json.tmp").exists(), out
-    # the rerun resumes: the finished case is kept as it was, the interrupted one solved again
-    proc = _study(tmp_path)
+    assert finished and len(finished) < 7 and not (tmp_path / "study.json.tmp").exists(), out
+    # the rerun resumes: the finished cases are kept as they were, the others solved
+    proc = _study(tmp_path, "--workers", "2")
     try:
-        _wait_for(proc, lambda: len(cases()) >= 2)
+        _wait_for(proc, lambda: len(cases()) > len(finished))
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert out.splitlines()[0].startswith("resuming") and "1 of " in out.splitlines()[0], out
-    assert cases()[0] == finished[0]
+    assert out.splitlines()[0].startswith(f"resuming {path}: "), out
+    assert all(record in cases() for record in finished)
 
 
 @pytest.mark.slow
@@ -244,10 +264,9 @@ def test_the_reference_tension_case_is_solved_when_the_sweep_stops_below_its_fre
     record, which such a sweep does not have."""
     from finger_tap.model import default_plant
     from finger_tap.optim import SolveSettings, default_task
-    from finger_tap.optim.records import StudyResults
-    from finger_tap.optim.study import REFERENCE_TENSION, Case, solve_case
+    from finger_tap.optim.study import REFERENCE_TENSION, Case, continued_from, solve_case
 
-    results = StudyResults(plan={})
     case = Case("specific_tension", 6.0, 0.31)
-    record = solve_case(default_plant(), default_task(), case, results, SolveSettings.quick())
+    assert continued_from(case, StudyPlan.make(default_task(), max_frequency=2.0).cases()) == []
+    record = solve_case(default_plant(), default_task(), case, [], SolveSettings.quick())
     assert case.matches(record) and record.specific_tension == REFERENCE_TENSION and record.J > 0

@@ -11,9 +11,11 @@ from finger_tap.commands.common import add_params_argument, problem_from, writab
 HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
 DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific tension), "
                "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes); the comparison of "
-               "the Fourier series with free excitations (collocation; resumable too; its free solves beside the "
-               "cases); the steady-state part (periodic optima from 2 Hz up, continued until the cycle saturates "
-               "or loses stability; resumable); then the activation frequency response, figures and REPORT.md. "
+               "the Fourier series with free excitations (collocation); the steady-state part (periodic optima "
+               "from 2 Hz up, continued until the cycle saturates or loses stability); then the activation "
+               "frequency response, figures and REPORT.md. Every solve is a Dask task, run as soon as the solves "
+               "it continues from are done (a LocalCluster of one single-threaded worker per core, or --scheduler); "
+               "the results do not depend on how many workers there are. "
                "A study.json of another plan is never overwritten unless --overwrite, which keeps it as a .bak.")
 
 
@@ -24,6 +26,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frequency", type=float, default=7.5, metavar="HZ",
                    help="last frequency of the sweep, Hz (default 7.5; 10 extends it)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global search (default 0)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="K",
+                       help="local worker processes, one thread each (default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need finger_tap)")
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
     p.add_argument("--report-only", action="store_true",
                    help="solve nothing: redo the frequency response, figures and REPORT.md from DIR/study.json")
@@ -37,9 +44,12 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.optim.study import StudyPlan
     from finger_tap.optim.study_outputs import finish
     from finger_tap.optim.study_run import run_study
+    from finger_tap.population.runner import dask_client
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
     plant, task = problem_from(args)
     plan = StudyPlan.make(task, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
     out = writable_folder("--out", args.out)
@@ -53,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         print(line, flush=True)
 
     try:
-        results = run_study(plant, task, plan, out / "study.json", say, overwrite=args.overwrite)
+        with dask_client(args.workers, args.scheduler) as client:
+            results = run_study(plant, task, plan, out / "study.json", say, client, overwrite=args.overwrite)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise

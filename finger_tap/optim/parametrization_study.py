@@ -31,9 +31,9 @@ The quick study runs a small version (quick meshes, two orders and one warm star
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,13 +42,13 @@ import numpy as np
 
 from finger_tap.model import Excitation, Plant
 from finger_tap.model.excitation import fourier_basis
-from finger_tap.optim.beside import Beside
 from finger_tap.optim.case_metrics import case_record
 from finger_tap.optim.feasibility import repair
 from finger_tap.optim.free_control import FreeSolution, MeshSettings, optimize_free
 from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.parametrization_records import FreeRecord, ParametrizationResults, WarmStart, order_of
 from finger_tap.optim.records import CaseRecord, StudyFileError, StudyResults, backup
+from finger_tap.optim.schedule import Solve
 from finger_tap.optim.solve import Solution, SolveSettings, optimize
 from finger_tap.optim.study import REFERENCE_TENSION, Case, StudyPlan
 from finger_tap.optim.task import Task
@@ -212,31 +212,28 @@ def free_summary(record: FreeRecord) -> str:
             f"{record.solve_seconds:.1f} s")
 
 
-def solve_step(plant: Plant, task: Task, plan: ParametrizationPlan, step: Step, results: StudyResults) -> str:
-    """Solve one step, add its record to ``results.parametrization``; returns a one-line summary."""
-    part = results.parametrization
-    if step.kind == "free":
-        record = solve_free(plant, task, plan, step.frequency)
-        part.add_free(record)
-        return free_summary(record)
+def solve_order(plant: Plant, task: Task, plan: ParametrizationPlan, step: Step,
+                start: CaseRecord) -> tuple[CaseRecord, str]:
+    """An order step's record, continued from ``start`` (:func:`order_start`), and a line on it."""
     plant, task = Case("sweep", step.frequency, plan.amplitude).problem(plant, task)
-    if step.kind == "order":
-        task = task.replace(fourier_order=step.order)
-        start = order_start(results, part, step.frequency, step.order, plan.base_order)
-        solution = optimize(plant, task, settings=plan.fourier_settings,
-                            initial=with_order(start.excitation(), step.order))
-        record = _record(plant, task, solution)
-        part.add_order(record)
-        return f"J = {record.J:.4g} (from order {order_of(start)}: {start.J:.4g}), {record.solve_seconds:.1f} s"
-    projection = fourier_projection(part.free_at(step.frequency), task)
+    task = task.replace(fourier_order=step.order)
+    solution = optimize(plant, task, settings=plan.fourier_settings, initial=with_order(start.excitation(), step.order))
+    record = _record(plant, task, solution)
+    return record, f"J = {record.J:.4g} (from order {order_of(start)}: {start.J:.4g}), {record.solve_seconds:.1f} s"
+
+
+def solve_warm_start(plant: Plant, task: Task, plan: ParametrizationPlan, frequency: float, free: FreeRecord,
+                     sweep: CaseRecord) -> tuple[WarmStart, str]:
+    """The warm start at ``frequency`` from the projection of its free optimum, and a line on it against the sweep's
+    optimum there."""
+    plant, task = Case("sweep", frequency, plan.amplitude).problem(plant, task)
+    projection = fourier_projection(free, task)
     J_projection, J_feedforward = (float(task.cost(r.effort, r.tracking)) for r in
                                    (task.simulate(plant, e) for e in (projection, feedforward_guess(plant, task))))
     solution = optimize(plant, task, settings=plan.fourier_settings, initial=projection, feedforward=False)
-    warm = WarmStart(step.frequency, J_projection, J_feedforward, _record(plant, task, solution))
-    part.add_warm_start(warm)
-    sweep = results.at("sweep", step.frequency)
-    return (f"J = {warm.case.J:.4g} from the projection (its own J {J_projection:.4g}, the feed-forward guess's "
-            f"{J_feedforward:.4g}); the sweep's {sweep.J:.4g}, {warm.case.solve_seconds:.1f} s")
+    warm = WarmStart(frequency, J_projection, J_feedforward, _record(plant, task, solution))
+    return warm, (f"J = {warm.case.J:.4g} from the projection (its own J {J_projection:.4g}, the feed-forward "
+                  f"guess's {J_feedforward:.4g}); the sweep's {sweep.J:.4g}, {warm.case.solve_seconds:.1f} s")
 
 
 def open_part(results: StudyResults, plan: ParametrizationPlan, path: Path, *, overwrite: bool,
@@ -259,52 +256,58 @@ def open_part(results: StudyResults, plan: ParametrizationPlan, path: Path, *, o
     return fresh
 
 
-def free_solves(plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
-                say: Callable[[str], None], *, overwrite: bool = False) -> Beside[tuple[Step, FreeRecord]]:
-    """The comparison's free solves not yet in ``results``, in a worker thread beside the study's Fourier cases,
-    which they need nothing of (:class:`~finger_tap.optim.beside.Beside`); each finished one is added to
-    ``results.parametrization`` and written to ``path`` where it is taken, in the plan's order, as
-    :func:`run_parametrization` would.
+class Comparison:
+    """The comparison as a part of :func:`~finger_tap.optim.schedule.run_parts`: the free solves ready at once, an
+    order once the orders between it and the study's are solved (:func:`order_start` then finds what it had one
+    after another) and the sweep's case at its frequency, a warm start once its free optimum and the sweep's case
+    are. Opening it takes the stored comparison (:func:`open_part`)."""
 
-    Measured: the 36 cases and the 12 free solves together in 62 s wall, the cases alone in 58-60 s, the
-    free solves alone in 40 s (docs/COLLOCATION.md).
-    """
-    results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
-    steps = [s for s in plan.steps() if s.kind == "free" and not s.done(results.parametrization)]
-    total = len(plan.steps())
+    name = "parametrization comparison"
 
-    def produce() -> Iterator[tuple[Step, FreeRecord]]:
-        for step in steps:
-            yield step, solve_free(plant, task, plan, step.frequency)
+    def __init__(self, plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
+                 say: Callable[[str], None], *, overwrite: bool = False):
+        self.plant, self.task, self.plan, self.results = plant, task, plan, results
+        results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
+        steps = plan.steps()
+        self._todo = [step for step in steps if not step.done(results.parametrization)]
+        self.done = len(steps) - len(self._todo)
 
-    def take(item: tuple[Step, FreeRecord]) -> None:
-        step, record = item
-        results.parametrization.add_free(record)
-        results.write(path)
-        say(f"[parametrization {len(results.parametrization.free)}/{total}] {step.label()} (beside the Fourier cases)")
-        say(f"    {free_summary(record)}")
+    def left(self) -> int:
+        return len(self._todo)
 
-    return Beside(produce, take, "free-solves")
+    def _inputs(self, step: Step) -> tuple | None:
+        """What ``step``'s solve takes besides the plant, task and plan, or None while some of it is not solved."""
+        part, sweep = self.results.parametrization, self.results.at("sweep", step.frequency)
+        if step.kind == "free":
+            return (step.frequency,)
+        if sweep is None:
+            return None
+        if step.kind == "order":
+            low, high = sorted((step.order, self.plan.base_order))
+            if any(part.order_at(step.frequency, k) is None for k in self.plan.orders if low < k < high):
+                return None
+            return step, order_start(self.results, part, step.frequency, step.order, self.plan.base_order)
+        free = part.free_at(step.frequency)
+        return None if free is None else (step.frequency, free, sweep)
 
+    def ready(self) -> list[Solve]:
+        solves = []
+        for step in list(self._todo):
+            inputs = self._inputs(step)
+            if inputs is None:
+                continue
+            self._todo.remove(step)
+            function = {"free": solve_free, "order": solve_order, "warm start": solve_warm_start}[step.kind]
+            solves.append(Solve(key=f"parametrization {step.label()}", label=f"parametrization: {step.label()}",
+                                function=function, arguments=(self.plant, self.task, self.plan, *inputs),
+                                take=functools.partial(self._take, step.kind)))
+        return solves
 
-def run_parametrization(plant: Plant, task: Task, plan: ParametrizationPlan, results: StudyResults, path: Path,
-                        say: Callable[[str], None], *, overwrite: bool = False) -> StudyResults:
-    """Solve every step of ``plan`` not yet in ``results`` (the study's, its cases done), writing ``path``
-    (study.json) after each; returns the results."""
-    missing = [f for f in {*plan.order_frequencies, *plan.warm_start_frequencies} if results.at("sweep", f) is None]
-    if missing:
-        raise ValueError(f"the parametrization comparison needs the sweep's cases at {sorted(missing)} Hz")
-    results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
-    results.write(path)
-    steps = plan.steps()
-    todo = [s for s in steps if not s.done(results.parametrization)]
-    if len(todo) < len(steps):
-        say(f"parametrization comparison: {len(steps) - len(todo)} of {len(steps)} solves already done")
-    tic = time.perf_counter()
-    for k, step in enumerate(todo):
-        say(f"[parametrization {len(steps) - len(todo) + k + 1}/{len(steps)}] {step.label()}")
-        say(f"    {solve_step(plant, task, plan, step, results)}")
-        results.write(path)
-    if todo:
-        say(f"parametrization comparison: {len(todo)} solves in {time.perf_counter() - tic:.0f} s")
-    return results
+    def _take(self, kind: str, result) -> str:
+        part = self.results.parametrization
+        if kind == "free":
+            part.add_free(result)
+            return free_summary(result)
+        record, line = result
+        (part.add_order if kind == "order" else part.add_warm_start)(record)
+        return line

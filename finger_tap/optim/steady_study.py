@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,7 +26,8 @@ from finger_tap.optim.criteria import saturated
 from finger_tap.optim.cycle import CycleError, PeriodMap
 from finger_tap.optim.floquet import stability
 from finger_tap.optim.periodic import PeriodicSettings, PeriodicSolution, optimize_periodic
-from finger_tap.optim.records import StudyResults
+from finger_tap.optim.records import CaseRecord, StudyResults
+from finger_tap.optim.schedule import Solve
 from finger_tap.optim.steady_records import SteadyRecord, SteadyResults
 from finger_tap.optim.study import StudyPlan
 from finger_tap.optim.task import Task
@@ -124,38 +123,77 @@ def steady_record(plant: Plant, task: Task, solution: PeriodicSolution) -> Stead
     )
 
 
-def run_steady(plant: Plant, task: Task, plan: SteadyPlan, results: StudyResults, path: Path,
-               say: Callable[[str], None]) -> SteadyResults:
-    """Solve every frequency of ``plan`` not yet in ``results.steady``, writing study.json after each."""
-    part = results.steady
-    if part is None or part.plan != plan.describe():
-        if part is not None:
-            say("steady state: the stored part has another plan; starting it afresh")
-        part = results.steady = SteadyResults(plan.describe())
-    elif part.records:
-        say(f"steady state: resuming, {len(part.records)} frequencies already done")
-    start, solved = time.perf_counter(), 0
-    while (frequency := plan.next_frequency(part.records)) is not None:
-        case_task = task.replace(frequency=frequency, amplitude=plan.amplitude)
-        below = [r for r in part.records if r.frequency < frequency]
-        initial = below[-1].excitation() if below else None
-        say(f"steady state {frequency:g} Hz" + (f" (from {below[-1].frequency:g} Hz's cycle)" if below else ""))
-        sweep_case = results.at("sweep", frequency)
-        transient = None if sweep_case is None else recorded_solution(sweep_case)
-        tic = time.perf_counter()
-        try:
-            solution = optimize_periodic(plant, case_task, settings=plan.settings, initial=initial,
-                                         transient=transient)
-        except CycleError as exc:
-            say(f"    {exc}: the steady sweep ends here")
-            break
-        record = steady_record(plant, case_task, solution)
-        part.add(record)
-        results.write(path)
-        say(f"    J = {record.J:.4g} (transient {record.transient_cost:.4g}, settles at {record.settled_cost:.4g}), "
-            f"largest |multiplier| {record.largest_multiplier:.4f}, max u {record.max_u:.3f}, "
-            f"{record.solve_seconds:.1f} s solve, {time.perf_counter() - tic:.1f} s in all")
-        solved += 1
-    if solved:
-        say(f"steady state: {solved} frequencies in {time.perf_counter() - start:.0f} s")
-    return part
+def solve_steady(plant: Plant, task: Task, plan: SteadyPlan, frequency: float, below: SteadyRecord | None,
+                 sweep_case: CaseRecord | None) -> SteadyRecord | str:
+    """The record at ``frequency``: the periodic optimum continued from ``below`` (the previous frequency's record),
+    its starts the sweep's case there (solved here where the sweep has none); or, where no start has a steady
+    cycle, the reason (the steady sweep ends there)."""
+    case_task = task.replace(frequency=frequency, amplitude=plan.amplitude)
+    try:
+        solution = optimize_periodic(plant, case_task, settings=plan.settings,
+                                     initial=None if below is None else below.excitation(),
+                                     transient=None if sweep_case is None else recorded_solution(sweep_case))
+    except CycleError as exc:
+        return f"{exc}: the steady sweep ends here"
+    return steady_record(plant, case_task, solution)
+
+
+class SteadyCycles:
+    """The steady-state part as a part of :func:`~finger_tap.optim.schedule.run_parts`: one frequency at a time (each
+    continues from the one below), ready once the sweep's case at it is solved (where the sweep has it)."""
+
+    name = "steady state"
+
+    def __init__(self, plant: Plant, task: Task, plan: SteadyPlan, results: StudyResults, say: Callable[[str], None]):
+        self.plant, self.task, self.plan, self.results = plant, task, plan, results
+        part = results.steady
+        if part is None or part.plan != plan.describe():
+            if part is not None:
+                say("steady state: the stored part has another plan; starting it afresh")
+            part = results.steady = SteadyResults(plan.describe())
+        self.part = part
+        self.done = len(part.records)
+        self._running = False
+        self._ended = False
+
+    def left(self) -> int:
+        """The sweep's frequencies not solved, less the one running; past the sweep (decided as each is done), the
+        next one while none runs."""
+        if self._ended:
+            return 0
+        solved = [r.frequency for r in self.part.records]
+        unsolved = sum(not any(math.isclose(f, g) for g in solved) for f in self.plan.frequencies)
+        if unsolved:
+            return unsolved - self._running
+        return 0 if self._running or self._next() is None else 1
+
+    def _next(self) -> float | None:
+        return self.plan.next_frequency(self.part.records)
+
+    def ready(self) -> list[Solve]:
+        if self._running or self._ended:
+            return []
+        frequency = self._next()
+        if frequency is None:
+            self._ended = True
+            return []
+        in_sweep = any(math.isclose(frequency, f) for f in self.plan.frequencies)
+        sweep_case = self.results.at("sweep", frequency)
+        if in_sweep and sweep_case is None:
+            return []
+        below = [r for r in self.part.records if r.frequency < frequency]
+        label = f"steady state {frequency:g} Hz" + (f" (from {below[-1].frequency:g} Hz's cycle)" if below else "")
+        self._running = True
+        return [Solve(key=f"steady {frequency:g} Hz", label=label, function=solve_steady,
+                      arguments=(self.plant, self.task, self.plan, frequency, below[-1] if below else None, sweep_case),
+                      take=self._take, priority=2)]
+
+    def _take(self, result: SteadyRecord | str) -> str:
+        self._running = False
+        if isinstance(result, str):
+            self._ended = True
+            return result
+        self.part.add(result)
+        return (f"J = {result.J:.4g} (transient {result.transient_cost:.4g}, settles at {result.settled_cost:.4g}), "
+                f"largest |multiplier| {result.largest_multiplier:.4f}, max u {result.max_u:.3f}, "
+                f"{result.solve_seconds:.1f} s solve")

@@ -13,8 +13,8 @@ with the same plan resumes where it stopped.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +27,7 @@ from finger_tap.model import Excitation, Plant
 from finger_tap.optim.batch import BatchSimulator
 from finger_tap.optim.case_metrics import case_record
 from finger_tap.optim.records import CaseRecord, StudyFileError, StudyResults, backup
+from finger_tap.optim.schedule import Solve
 from finger_tap.optim.solve import SolveSettings, optimize
 from finger_tap.optim.task import Task
 
@@ -146,15 +147,15 @@ def open_results(path: Path, plan: StudyPlan, *, overwrite: bool, say: Callable[
     return fresh
 
 
-def _neighbours(results: StudyResults, case: Case) -> list[CaseRecord]:
-    """Finished records to continue from: the nearest frequencies below and above in a sweep,
-    else the sweep's record at this frequency."""
+def continued_from(case: Case, before: list[Case]) -> list[Case]:
+    """The cases ``case`` continues from among ``before`` (those solved before it in the plan's order): in a sweep,
+    the nearest frequencies below and above in its group; else the sweep's case at its frequency."""
     if case.group in ("sweep", "small_amplitude"):
-        done = results.cases[case.group]
-        below = [r for r in done if r.frequency < case.frequency]
-        above = [r for r in done if r.frequency > case.frequency]
+        same = sorted((c for c in before if c.group == case.group), key=lambda c: c.frequency)
+        below = [c for c in same if c.frequency < case.frequency]
+        above = [c for c in same if c.frequency > case.frequency]
         return below[-1:] + above[:1]
-    return [r for r in results.cases["sweep"] if math.isclose(r.frequency, case.frequency)]
+    return [c for c in before if c.group == "sweep" and math.isclose(c.frequency, case.frequency)]
 
 
 def continuation(plant: Plant, task: Task, records: list[CaseRecord]) -> Excitation | None:
@@ -171,46 +172,50 @@ def _coarse_first(frequencies: tuple[float, ...]) -> list[float]:
     return list(frequencies[::2]) + list(frequencies[1::2])
 
 
-def solve_case(plant: Plant, task: Task, case: Case, results: StudyResults, settings: SolveSettings) -> CaseRecord:
-    """One case's record: the sweep's own at the reference tension (where the sweep has that frequency), else a
-    solve continued from its neighbours."""
-    same = results.at("sweep", case.frequency) if case.group == "specific_tension" else None
-    if same is not None and case.specific_tension == REFERENCE_TENSION:
-        return dataclasses.replace(same, specific_tension=REFERENCE_TENSION)
+def solve_case(plant: Plant, task: Task, case: Case, neighbours: list[CaseRecord],
+               settings: SolveSettings) -> CaseRecord:
+    """One case's record, continued from ``neighbours`` (the records of :func:`continued_from`): at the reference
+    tension the sweep's own record at that frequency (where the sweep has it), else a solve."""
+    if case.group == "specific_tension" and case.specific_tension == REFERENCE_TENSION and neighbours:
+        return dataclasses.replace(neighbours[0], specific_tension=REFERENCE_TENSION)
     plant, task = case.problem(plant, task)
-    initial = continuation(plant, task, _neighbours(results, case))
+    initial = continuation(plant, task, neighbours)
     solution = optimize(plant, task, settings=settings, initial=initial)
     return case_record(plant, task, solution, mass_scale=case.mass_scale, specific_tension=case.specific_tension)
 
 
-def run_cases(plant: Plant, task: Task, plan: StudyPlan, results: StudyResults, path: Path,
-              say: Callable[[str], None], *, after_case: Callable[[], None] | None = None) -> StudyResults:
-    """Solve every case of ``plan`` not yet in ``results`` (:func:`open_results` of ``path``), writing ``path``
-    (study.json) after each, then calling ``after_case`` (the study collects the free solves running beside the
-    cases there); returns the results."""
-    cases = plan.cases()
-    todo = [c for c in cases if not any(c.matches(r) for r in results.cases[c.group])]
-    if len(todo) < len(cases):
-        say(f"resuming {path}: {len(cases) - len(todo)} of {len(cases)} cases already done")
-    spent: list[float] = []
-    start = time.perf_counter()
-    for k, case in enumerate(todo):
-        done = len(cases) - len(todo) + k
-        eta = f", about {_duration(np.mean(spent) * (len(todo) - k))} left" if spent else ""
-        say(f"[{done + 1}/{len(cases)}] {case.label()}{eta}")
-        tic = time.perf_counter()
-        record = solve_case(plant, task, case, results, plan.settings)
-        results.add(case.group, record)
-        results.write(path)
-        spent.append(time.perf_counter() - tic)
-        say(f"    J = {record.J:.4g}, rms error {record.rms_error_deg:.2f} deg, "
-            f"max u_ext {record.max_u_extensor:.3f}, {record.solve_seconds:.1f} s")
-        if after_case is not None:
-            after_case()
-    if todo:
-        say(f"Fourier cases: {len(todo)} solves in {time.perf_counter() - start:.0f} s")
-    return results
+class FourierCases:
+    """The study's Fourier cases as a part of :func:`~finger_tap.optim.schedule.run_parts`: each case is ready
+    once the cases it continues from (:func:`continued_from`) are in the results."""
 
+    name = "Fourier cases"
 
-def _duration(seconds: float) -> str:
-    return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
+    def __init__(self, plant: Plant, task: Task, plan: StudyPlan, results: StudyResults):
+        self.plant, self.task, self.plan, self.results = plant, task, plan, results
+        cases = plan.cases()
+        self._inputs = {case: continued_from(case, cases[:k]) for k, case in enumerate(cases)}
+        self._todo = [case for case in cases if self._record(case) is None]
+        self.done = len(cases) - len(self._todo)
+
+    def _record(self, case: Case) -> CaseRecord | None:
+        return next((r for r in self.results.cases[case.group] if case.matches(r)), None)
+
+    def left(self) -> int:
+        return len(self._todo)
+
+    def ready(self) -> list[Solve]:
+        solves = []
+        for case in list(self._todo):
+            neighbours = [self._record(c) for c in self._inputs[case]]
+            if any(r is None for r in neighbours):
+                continue
+            self._todo.remove(case)
+            solves.append(Solve(key=case.label(), label=case.label(), function=solve_case,
+                                arguments=(self.plant, self.task, case, neighbours, self.plan.settings),
+                                take=functools.partial(self._take, case), priority=1 if case.group == "sweep" else 0))
+        return solves
+
+    def _take(self, case: Case, record: CaseRecord) -> str:
+        self.results.add(case.group, record)
+        return (f"J = {record.J:.4g}, rms error {record.rms_error_deg:.2f} deg, "
+                f"max u_ext {record.max_u_extensor:.3f}, {record.solve_seconds:.1f} s")
