@@ -10,8 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from finger_tap.model import Excitation
+from finger_tap.model import Excitation, default_plant
 from finger_tap.model.excitation import BOUND_TOLERANCE
+from finger_tap.optim import default_task
+from finger_tap.optim.figures import figure_case, png
+from finger_tap.optim.records import CaseRecord
 
 pytestmark = pytest.mark.slow
 
@@ -51,6 +54,9 @@ def test_quick_study_end_to_end(tmp_path):
     assert [w["frequency"] for w in part["warm_starts"]] == [6.0]
     report = (tmp_path / "REPORT.md").read_text()
     assert "Maximum tapping frequency" in report and "mass_sensitivity.png" in report
+    # the case figures are drawn on the workers: each the PNG this process draws from the same record
+    record = CaseRecord.from_json(doc["sweep"][2], "sweep[2]")
+    assert (tmp_path / "fig2_6Hz.png").read_bytes() == png(figure_case, default_plant(), default_task(), record)
     assert "## Parametrization: Fourier series against free excitations" in report
     # the steady-state part: a periodic optimum per sweep frequency (the quick plan is not continued upward)
     steady = doc["steady"]["records"]

@@ -65,10 +65,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         with dask_client(args.workers, args.scheduler) as client:
             results = run_study(plant, task, plan, out / "study.json", say, client, overwrite=args.overwrite)
+            finish(plant, task, results, out, say, client)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
         raise
-    finish(plant, task, results, out, say)
     if rrd is not None:
         say(f"Rerun views -> {write_views(plant, task, results, rrd)}")
     return 0

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import io
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +21,13 @@ from finger_tap.optim.study import Case
 from finger_tap.optim.task import Task
 
 MUSCLE_COLOURS = {"flexor": "tab:red", "extensor": "tab:blue"}
+
+
+def png(draw: Callable[..., None], *arguments) -> bytes:
+    """The PNG file ``draw(*arguments, file)`` writes, as bytes (a figure drawn in another process)."""
+    buffer = io.BytesIO()
+    draw(*arguments, buffer)
+    return buffer.getvalue()
 
 
 def case_trajectory(plant: Plant, task: Task, record: CaseRecord) -> tuple[Trajectory, Task]:
@@ -50,7 +58,7 @@ def _case_axes(axes: Sequence[plt.Axes], plant: Plant, task: Task, record: CaseR
         ax.grid(alpha=0.3)
 
 
-def figure_case(plant: Plant, task: Task, record: CaseRecord, path: Path) -> None:
+def figure_case(plant: Plant, task: Task, record: CaseRecord, path: Path | io.BytesIO) -> None:
     """The paper's Fig. 2 row for one frequency."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
     _case_axes(axes, plant, task, record)
@@ -64,7 +72,7 @@ def figure_case(plant: Plant, task: Task, record: CaseRecord, path: Path) -> Non
     plt.close(fig)
 
 
-def figure_mass(plant: Plant, task: Task, full: CaseRecord, half: CaseRecord, path: Path) -> None:
+def figure_mass(plant: Plant, task: Task, full: CaseRecord, half: CaseRecord, path: Path | io.BytesIO) -> None:
     """2 Hz with full and 50 % finger mass and inertia, overlaid."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     _case_axes(axes, plant, task, full, "(100 % mass)")

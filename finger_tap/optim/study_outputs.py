@@ -33,14 +33,26 @@ def summary(r: OperatingPointResponse) -> ResponseSummary:
 
 
 def draw_figures(plant: Plant, task: Task, results: StudyResults, responses: list[OperatingPointResponse],
-                 out: Path) -> dict[str, str]:
-    """Every figure of the report, written to ``out``; {title: file name}."""
+                 out: Path, client=None) -> dict[str, str]:
+    """Every figure of the report, written to ``out``; {title: file name}. With ``client`` (a ``distributed.Client``)
+    the figures that re-simulate cases (Fig. 2 per sweep frequency, the mass figure: two thirds of the drawing
+    time) are drawn on its workers, each returning its PNG, while this process draws the others."""
     names: dict[str, str] = {}
     sweep = results.cases["sweep"]
+    case_figures: dict[str, tuple] = {}  # file name: (draw, its arguments but the file)
     for r in sweep:
         name = f"fig2_{r.frequency:g}Hz.png"
-        figures.figure_case(plant, task, r, out / name)
+        case_figures[name] = (figures.figure_case, plant, task, r)
         names[f"Fig. 2: {r.frequency:g} Hz"] = name
+    full, half = results.at("sweep", 2.0), results.at("mass_50", 2.0)
+    if full and half:
+        case_figures["mass_sensitivity.png"] = (figures.figure_mass, plant, task, full, half)
+    pngs = {}
+    for name, (draw, *arguments) in case_figures.items():
+        if client is None:
+            draw(*arguments, out / name)
+        else:
+            pngs[name] = client.submit(figures.png, draw, *arguments, pure=False)
     figures.figure_costs(sweep, results.cases["small_amplitude"], out / "fig4_costs.png")
     names["Fig. 4: costs and tracking share against frequency"] = "fig4_costs.png"
     figures.figure_frequency_response(responses, out / "fig5_frequency_response.png")
@@ -51,24 +63,26 @@ def draw_figures(plant: Plant, task: Task, results: StudyResults, responses: lis
     figures.figure_force_surface(force_surface(plant), out / "fig6_force_length_velocity.png", fastest)
     names["Fig. 6: force-length-velocity surface (red: fastest shortening at 6 Hz)"] = \
         "fig6_force_length_velocity.png"
-    full, half = results.at("sweep", 2.0), results.at("mass_50", 2.0)
     if full and half:
-        figures.figure_mass(plant, task, full, half, out / "mass_sensitivity.png")
         names["Mass sensitivity at 2 Hz"] = "mass_sensitivity.png"
     names.update(parametrization_report.draw(results, out))
     names.update(steady_report.draw(results, out))
+    for name, future in pngs.items():
+        (out / name).write_bytes(future.result())
     return names
 
 
-def finish(plant: Plant, task: Task, results: StudyResults, out: Path, say: Callable[[str], None]) -> StudyResults:
-    """Add the response and criteria to the results, write study.json, figures and REPORT.md."""
+def finish(plant: Plant, task: Task, results: StudyResults, out: Path, say: Callable[[str], None],
+           client=None) -> StudyResults:
+    """Add the response and criteria to the results, write study.json, figures (some on ``client``'s workers, if
+    given: :func:`draw_figures`) and REPORT.md."""
     say("frequency response of activation dynamics")
     responses = frequency_response(plant, bool(results.plan.get("quick")))
     results.frequency_response = [summary(r) for r in responses]
     results.max_tapping_frequency = max_tapping_frequency(results.cases["sweep"], results.cases["small_amplitude"])
     results.write(out / "study.json")
     say("figures")
-    names = draw_figures(plant, task, results, responses, out)
+    names = draw_figures(plant, task, results, responses, out, client)
     write_report(results, plant, names, out / "REPORT.md")
     say(f"report -> {out / 'REPORT.md'}")
     return results
