@@ -5,10 +5,13 @@ P(x0) = x(T) from a start state x0 at phase 0 (theta_d's phase, so the desired m
 repeats too). Its fixed point x* = P(x*) is the steady cycle the motion settles on when it
 is stable; P's Jacobian there, the monodromy matrix M = dx(T)/dx0, has the Floquet
 multipliers as eigenvalues (:mod:`finger_tap.optim.floquet`). Both come from the exact
-tangent pass of the discrete simulation (:meth:`TaskDerivatives.end_state_jacobian`) on the
+tangent pass of the discrete simulation (:meth:`TaskDerivatives.start_jacobian`) on the
 one-period grid, so x* is a fixed point of the integrator's own map: Newton's iteration
 x <- x - (M - I)^-1 (P(x) - x) converges quadratically and ends when the scaled residual
-max |P(x) - x| / scale is below :data:`TOLERANCE`.
+max |P(x) - x| / scale is below :data:`TOLERANCE`. A recording pass gives P(x); the tangent pass
+over it runs only where a Newton step is taken from x (and at x* when M is asked for): a trial
+the step halving rejects, and the converged cycle of a point whose gradient is never asked for,
+need none.
 """
 
 from __future__ import annotations
@@ -47,11 +50,16 @@ class Cycle:
     """A steady cycle of one coefficient set: its start state at phase 0 and the period map's Jacobians there."""
 
     start: np.ndarray  #: x* (6,), SI, STATE_NAMES order
-    monodromy: np.ndarray  #: M = dx(T)/dx0 (6, 6) at x*
     error: float  #: max |x(T) - x*| / scale at the returned x*
     iterations: int  #: Newton iterations taken
     run: RecordingPass = field(repr=False)  #: the recording pass over the period from x*: its J1, J2 and J
     derivatives: TaskDerivatives = field(repr=False)  #: the one-period grid's
+
+    @cached_property
+    def monodromy(self) -> np.ndarray:
+        """M = dx(T)/dx0 (6, 6) at x*: a tangent pass over ``run``, when first asked for (a gradient, the Floquet
+        multipliers)."""
+        return self.derivatives.start_jacobian(self.run)
 
     @cached_property
     def d_coefficients(self) -> np.ndarray:
@@ -85,23 +93,25 @@ class PeriodMap:
         Raises :class:`CycleError` when no cycle is found within :data:`MAX_ITERATIONS`.
         """
         x = np.array(guess, dtype=float).reshape(6)
-        jac = self._jacobian(linear, x)
-        error = self.residual(jac.state, x)
+        run = self._record(linear, x)
+        error = self.residual(run.states[-1], x)
         for iteration in range(MAX_ITERATIONS + 1):
             if error <= tolerance:
-                return Cycle(x, jac.d_start, error, iteration, jac.run, self.derivatives)
+                return Cycle(x, error, iteration, run, self.derivatives)
             if iteration == MAX_ITERATIONS:
                 break
+            with np.errstate(all="ignore"):  # NaN off the model's range: the solve or the halving rejects it
+                monodromy = self.derivatives.start_jacobian(run)
             try:
-                step = np.linalg.solve(jac.d_start - np.eye(6), -(jac.state - x))
+                step = np.linalg.solve(monodromy - np.eye(6), -(run.states[-1] - x))
             except np.linalg.LinAlgError:
                 break
             for _ in range(MAX_HALVINGS):
                 trial = x + step
-                trial_jac = self._jacobian(linear, trial)
-                trial_error = self.residual(trial_jac.state, trial)
+                trial_run = self._record(linear, trial)
+                trial_error = self.residual(trial_run.states[-1], trial)
                 if trial_error < error:  # NaN compares False: a step off the model's range is halved
-                    x, jac, error = trial, trial_jac, trial_error
+                    x, run, error = trial, trial_run, trial_error
                     break
                 step = 0.5 * step
             else:
@@ -109,8 +119,7 @@ class PeriodMap:
         raise CycleError(f"no steady cycle at {self.task.frequency:g} Hz: the period map's residual stayed at "
                          f"{error:.3g} (scaled) after {iteration} Newton iterations")
 
-    def _jacobian(self, linear: np.ndarray, x0: np.ndarray):
+    def _record(self, linear: np.ndarray, x0: np.ndarray) -> RecordingPass:
         self.passes += 1
         with np.errstate(all="ignore"):  # a state off the model's range gives NaN, which the caller rejects
-            return self.derivatives.end_state_jacobian(np.asarray(linear, dtype=float).reshape(2, -1), x0,
-                                                       coefficients=False)
+            return self.derivatives.record(np.asarray(linear, dtype=float).reshape(2, -1), x0)

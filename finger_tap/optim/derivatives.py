@@ -193,10 +193,15 @@ class TaskDerivatives:
         coefficient directions over the same run (each direction's arithmetic is its own: the same to the last
         bit as one pass in all of them; a Newton step needs the first alone, a fifth of the work)."""
         run = self.record(linear, x0)
+        return EndStateJacobian(state=run.states[-1].copy(), d_start=self.start_jacobian(run),
+                                d_coefficients=self.coefficient_jacobian(run) if coefficients else None, run=run)
+
+    def start_jacobian(self, run: RecordingPass) -> np.ndarray:
+        """dx(t_end)/dx0 (6, 6) by a tangent pass in the six start directions over a recorded run (explicit start):
+        over a period, the monodromy matrix."""
         S = np.eye(6)
         _tangent(run.partials, run.substeps, np.empty((self.basis.shape[0], 0)), self.step, S, np.empty((0, 3, 6)))
-        return EndStateJacobian(state=run.states[-1].copy(), d_start=S,
-                                d_coefficients=self.coefficient_jacobian(run) if coefficients else None, run=run)
+        return S
 
     def coefficient_jacobian(self, run: RecordingPass) -> np.ndarray:
         """dx(t_end)/dc (6, 2 (2K+1)), the start held fixed, by a tangent pass over a recorded run (explicit start)."""
