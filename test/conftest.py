@@ -1,4 +1,4 @@
-"""Fixtures shared by test modules: ROS node processes on a domain of their own; an in-process Dask cluster."""
+"""Fixtures shared by test modules: ROS node processes on a domain of their own; the study's Dask cluster."""
 
 from __future__ import annotations
 
@@ -34,17 +34,14 @@ def loop(request, monkeypatch, tmp_path):
         rclpy.try_shutdown()
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def study_client():
-    """A ``distributed.Client`` of one in-process worker with two threads (real Dask scheduling, no process start-up:
-    the study's command runs its solves on worker processes, ``test_study_quick.py``).
+    """The study's cluster as ``finger-tap study`` starts it (:func:`~finger_tap.population.runner.dask_client`): a
+    LocalCluster of two single-threaded worker processes, shared by the tests that run parts of the study.
 
-    One BLAS thread throughout, as a worker process has: each solve limits BLAS to one thread while it runs
-    (threadpoolctl), and those limits are process-wide, so two solves' limits in two threads that start and end at
-    different times undo each other, which changes SLSQP's rounding and so its optimum."""
-    from distributed import Client
-    from threadpoolctl import threadpool_limits
+    Processes, not an in-process cluster's threads: two solves in one process share numpy's global random state,
+    which CMA-ES (``cma``) seeds and draws from, and threadpoolctl's process-wide BLAS limits."""
+    from finger_tap.population.runner import dask_client
 
-    with threadpool_limits(limits=1, user_api="blas"), \
-            Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:
+    with dask_client(2) as client:
         yield client

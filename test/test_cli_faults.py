@@ -96,7 +96,8 @@ CASES = [
     (["study", "--out", "{files}/a_file/s"], "is a file, not a folder"),
     (["study", "--report-only", "--out", "{files}/empty"], "no such file"),
     (["study", "--report-only", "--out", "{files}/corrupt"], "not valid JSON"),
-    (["study", "--out", "{files}/corrupt", "--quick"], "not valid JSON"),
+    (["study", "--out", "{files}/corrupt", "--quick"], "not valid JSON"),  # before any worker starts
+    (["study", "--workers", "0", "--out", "{files}/s"], "--workers must be at least 1"),
     # population (checked before any worker starts)
     (["population", "--out", "{files}/a_file/p"], "is a file, not a folder"),
     (["population", "--workers", "0", "--out", "{files}/p"], "--workers must be at least 1"),

@@ -41,9 +41,10 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
     from finger_tap.optim.records import StudyResults
+    from finger_tap.optim.schedule import run_parts
     from finger_tap.optim.study import StudyPlan
     from finger_tap.optim.study_outputs import finish
-    from finger_tap.optim.study_run import run_study
+    from finger_tap.optim.study_run import study_parts
     from finger_tap.population.runner import dask_client
 
     if args.seed < 0:
@@ -62,9 +63,11 @@ def run(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
+    path = out / "study.json"
+    results, parts = study_parts(plant, task, plan, path, say, overwrite=args.overwrite)  # before any worker starts
     try:
         with dask_client(args.workers, args.scheduler) as client:
-            results = run_study(plant, task, plan, out / "study.json", say, client, overwrite=args.overwrite)
+            run_parts(client, parts, results, path, say)
             finish(plant, task, results, out, say, client)
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)

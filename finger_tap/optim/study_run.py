@@ -20,7 +20,8 @@ Why the records do not depend on the schedule: a solve's inputs are those it had
 another (the records of the solves before it in its part's order that it continues from), and
 a solve on one thread takes the same path as on two, bit for bit (:func:`~finger_tap.optim.solve.run_starts`).
 So the results are the same however many workers there are and whatever order solves finish in
-(``test_study_schedule.py``).
+(``test_study_resume.py``, ``test_parametrization.py``), as long as each worker runs one solve at a
+time: two in one process would share numpy's global random state, which CMA-ES seeds and draws from.
 """
 
 from __future__ import annotations
@@ -31,24 +32,22 @@ from pathlib import Path
 from finger_tap.model import Plant
 from finger_tap.optim.parametrization_study import Comparison, ParametrizationPlan
 from finger_tap.optim.records import StudyResults
-from finger_tap.optim.schedule import run_parts
+from finger_tap.optim.schedule import Part
 from finger_tap.optim.steady_study import SteadyCycles, SteadyPlan
 from finger_tap.optim.study import FourierCases, StudyPlan, open_results
 from finger_tap.optim.task import Task
 
 
-def run_study(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callable[[str], None], client, *,
-              overwrite: bool = False) -> StudyResults:
-    """Solve every part of the study not yet in ``path`` (study.json) on ``client`` (a ``distributed.Client``),
-    writing it after each record; returns the results. ``overwrite``: a file of another plan is moved aside
-    (``.bak``) instead of refused."""
+def study_parts(plant: Plant, task: Task, plan: StudyPlan, path: Path, say: Callable[[str], None], *,
+                overwrite: bool = False) -> tuple[StudyResults, list[Part]]:
+    """The results to continue from ``path`` (study.json) and the study's three parts, for
+    :func:`~finger_tap.optim.schedule.run_parts`. A file or stored part of another plan, or one that cannot be
+    read, raises :class:`~finger_tap.optim.records.StudyFileError` here, before any worker starts (``overwrite``:
+    it is moved aside, ``.bak``, instead)."""
     results = open_results(path, plan, overwrite=overwrite, say=say)
     parts = [
         FourierCases(plant, task, plan, results),
         Comparison(plant, task, ParametrizationPlan.make(plan, task), results, path, say, overwrite=overwrite),
         SteadyCycles(plant, task, SteadyPlan.make(plan), results, say),
     ]
-    run_parts(client, parts, results, path, say)
-    return results
-
-
+    return results, parts
