@@ -173,3 +173,31 @@ def test_a_local_clusters_workers_run_one_numba_thread_from_a_script_that_loaded
                       "        print(json.dumps(sorted(s['numba_threads'] for s in client.run(state).values())))\n")
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert out.returncode == 0 and json.loads(out.stdout.splitlines()[-1]) == [1, 1], out.stdout + out.stderr
+
+
+def test_the_process_that_starts_a_local_cluster_keeps_its_environment_and_its_numba_threads(tmp_path):
+    """A LocalCluster's nannies write their workers' variables (``NUMBA_NUM_THREADS=1`` among them) into the process
+    that starts them: numba there, its threads launched with two, then refused every new parallel kernel (63 tests
+    of one CI run failed so after a test had started the study's cluster in the test process)."""
+    script = tmp_path / "caller.py"
+    script.write_text("import json, os\n"
+                      "import numba\n"
+                      "import numpy as np\n"
+                      "from finger_tap.population.runner import dask_client\n"
+                      "def parallel_sum(n):\n"
+                      "    @numba.njit(parallel=True)\n"
+                      "    def total(x):\n"
+                      "        s = 0.0\n"
+                      "        for i in numba.prange(x.size):\n"
+                      "            s += x[i]\n"
+                      "        return s\n"
+                      "    return total(np.ones(n))\n"
+                      "if __name__ == '__main__':\n"
+                      "    before = parallel_sum(10)  # launches this process's threads, with numba's default\n"
+                      "    with dask_client(1) as client:\n"
+                      "        inside = (os.environ.get('NUMBA_NUM_THREADS'), parallel_sum(20))\n"
+                      "    after = (os.environ.get('NUMBA_NUM_THREADS'), parallel_sum(30))\n"
+                      "    print(json.dumps([before, inside, after]))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert json.loads(out.stdout.splitlines()[-1]) == [10.0, [None, 20.0], [None, 30.0]], out.stdout

@@ -38,8 +38,8 @@ LEFT_OUT_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
 def worker_config() -> dict[str, object]:
     """Dask settings of the workers this process starts (a LocalCluster's; a remote cluster's workers are started
     with ``NUMBA_NUM_THREADS=1`` by whoever starts them: docs/POPULATION.md): Dask's worker environment with one
-    numba thread and without :data:`LEFT_OUT_ENVIRON`, and no statistical profiler. Dask also sets the environment
-    variables in this process, where numba is already loaded."""
+    numba thread and without :data:`LEFT_OUT_ENVIRON`, and no statistical profiler. A nanny also sets them in this
+    process before it spawns its worker (:func:`dask_client` undoes that once the workers are up)."""
     import dask
 
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
@@ -52,7 +52,10 @@ def worker_config() -> dict[str, object]:
 def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
     """A connected ``distributed.Client``: to ``scheduler``, or to a new LocalCluster of ``workers`` processes.
 
-    Either way every worker runs :class:`WarmUp` (also those that join later or are restarted).
+    Either way every worker runs :class:`WarmUp` (also those that join later or are restarted). This process's
+    environment is left as it was: a LocalCluster's nannies write their workers' variables into it before each spawn
+    (``NUMBA_NUM_THREADS=1`` among them: numba here, its threads launched with another count, then refuses to run a
+    parallel kernel), so they are put back once the workers are up and again at the end.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -62,6 +65,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     # of one per core, two workers on two cores ran four threads: 1.58x the throughput of one worker); and no
     # statistical profiler sampling the task's thread every 10 ms; and glibc's malloc left to its own thresholds
     with dask.config.set(worker_config()):
+        environ = {k: os.environ.get(k) for k in dask.config.get("distributed.nanny.pre-spawn-environ")}
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout="20s")
@@ -75,12 +79,23 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             client = Client(cluster)
         try:
+            _restore(environ)
             client.register_plugin(WarmUp())
             yield client
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+            _restore(environ)
+
+
+def _restore(environ: dict[str, str | None]) -> None:
+    """Put these variables of this process's environment back to ``environ``'s values (None: unset)."""
+    for key, value in environ.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
 
 
 def run_subjects(client, problem: Problem, subjects: Sequence[Subject], out: Path, tag: str,
