@@ -34,10 +34,11 @@ def loop(request, monkeypatch, tmp_path):
         rclpy.try_shutdown()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def study_client():
     """The study's cluster as ``finger-tap study`` starts it (:func:`~finger_tap.population.runner.dask_client`): a
-    LocalCluster of two single-threaded worker processes, shared by the tests that run parts of the study.
+    LocalCluster of two single-threaded worker processes, shared by a module's tests and closed after them (idle
+    workers left to later modules would take their share of the cores from timing tests).
 
     Processes, not an in-process cluster's threads: two solves in one process share numpy's global random state,
     which CMA-ES (``cma``) seeds and draws from, and threadpoolctl's process-wide BLAS limits."""
