@@ -9,7 +9,7 @@ from pathlib import Path
 from finger_tap.commands.common import add_params_argument, problem_from, writable_file, writable_folder
 
 HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
-DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 %% mass, small amplitude, specific tension), "
+DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 % mass, small amplitude, specific tension), "
                "writing study.json after each (Ctrl-C keeps what is done; a rerun resumes); the comparison of "
                "the Fourier series with free excitations (collocation); the steady-state part (periodic optima "
                "from 2 Hz up, continued until the cycle saturates or loses stability); then the activation "
@@ -30,7 +30,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     where.add_argument("--workers", type=int, default=None, metavar="K",
                        help="local worker processes, one thread each (default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need finger_tap)")
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers single-threaded, with "
+                            "finger_tap installed)")
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
     p.add_argument("--report-only", action="store_true",
                    help="solve nothing: redo the frequency response, figures and REPORT.md from DIR/study.json")
