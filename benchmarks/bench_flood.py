@@ -36,7 +36,7 @@ def main() -> None:
     duration = float(os.environ.get("FINGER_TAP_BENCH_FLOOD", 5))
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; 5 kHz for {duration:g} s each")
     print(f"{'kind':>8} {'published':>9} {'samples':>7} {'rate %':>7} {'gaps':>4} {'live-offline deg':>16} "
-          f"{'RSS +MB':>7} {'never arrived':>13}")
+          f"{'RSS +MB':>7} {'never arrived':>13} {'before match':>12}")
     with tempfile.TemporaryDirectory() as tmp:
         for kind in KINDS:
             rclpy.init()
@@ -50,7 +50,8 @@ def main() -> None:
                 rclpy.try_shutdown()
             print(f"{kind:>8} {run.published:9d} {run.samples:7d} {100 * (run.rate - 1):+7.2f} "
                   f"{len(run.steps - {1_000_000}):4d} {run.agreement.difference_rms:8.4f} rms "
-                  f"{run.agreement.difference_max:6.4f} max {run.grown / 1e6:7.1f} {run.never_arrived:13d}")
+                  f"{run.agreement.difference_max:6.4f} max {run.grown / 1e6:7.1f} {run.never_arrived:13d} "
+                  f"{run.before_first_seen:12d}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

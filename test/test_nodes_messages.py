@@ -330,16 +330,17 @@ def test_replan_stats_round_trip_and_reject_nan():
 
 
 def test_messages_missing_from_a_publishers_sequence_are_counted_valid_or_not():
-    """Rejected plus never arrived adds up to what each publisher sent between its first and last message seen."""
+    """Rejected plus never arrived adds up to what each publisher sent between its first and last message seen, and
+    plus those sent before the first seen, to all it sent (its sequence starts at 1)."""
     stream = ExcitationStream()
     good, bad = serialize_message(_excitation(0.1, 0.2)), serialize_message(_excitation(1.5, 0.2))
     first = [(good if k % 2 else bad, {"publication_sequence_number": k, "publisher_gid": {"data": b"a"}})
              for k in (1, 2, 3, 7, 8)]  # 4, 5, 6 dropped
     other = [(bad, {"publication_sequence_number": k, "publisher_gid": {"data": b"b"}}) for k in (11, 10, 13)]
     commands, errors = stream.decode(first, lambda info: "")
-    assert stream.never_arrived == 3 and len(commands) + len(errors) == 5
-    stream.decode(other, lambda info: "")  # out of order: 12 missing
-    assert stream.never_arrived == 3 + 1
+    assert stream.never_arrived == 3 and len(commands) + len(errors) == 5 and stream.before_first_seen == 0
+    stream.decode(other, lambda info: "")  # out of order: 12 missing; 1 to 9 sent before this reader matched "b"
+    assert stream.never_arrived == 3 + 1 and stream.before_first_seen == 9
     many = [(bad, {"publication_sequence_number": 5, "publisher_gid": {"data": b"x" + bytes([k])}}) for k in range(100)]
     stream.decode(many, lambda info: "")  # at most MAX_PUBLISHERS tallied: memory bounded
     assert len(stream._tally) == ExcitationStream.MAX_PUBLISHERS and stream.never_arrived == 4

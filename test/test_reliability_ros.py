@@ -38,12 +38,16 @@ def test_a_5khz_flood_of_bad_commands_leaves_the_loop_intact(loop, tmp_path, kin
     assert run.samples > 0.5 * 3000, run
     assert run.steps == {1_000_000} and run.statuses["simulator"] == 0
     # no valid command displaced: none lost, none held; every bad one that arrived counted, and the ones that did
-    # not (a reliable writer 1000 deep at 5 kHz cannot repair every dropped sample) reported as never arrived
+    # not reported: never arrived (a reliable writer 1000 deep at 5 kHz cannot repair every dropped sample), or sent
+    # before the simulator matched the hostile publisher (which may match it first: the flood then lost its first
+    # 301 of 15000 under load 8, and the count fell 24 and 73 short in two CI runs), at most its first now
+    # (hostile.py floods once its first message is acknowledged)
     assert " 0 held for lack of commands, 0 lost in transport" in run.log, run.log
     pattern = (r"(\d+) from another publisher" if kind == "foreign"
                else r"rejected (\d+) messages \(muscle_excitation: \1\)")
     counted = re.search(pattern, run.log)
-    assert run.acked and counted and int(counted[1]) + run.never_arrived == run.published, run.log
+    assert run.acked and counted and run.before_first_seen <= 1, run.log
+    assert int(counted[1]) + run.never_arrived + run.before_first_seen == run.published, run.log
     assert run.never_arrived < NEVER_ARRIVED.get(kind, 0.05) * run.published, run.log
     # the motion is the offline simulation's, and memory stayed bounded
     # (RMS to the bring-up's limit, measured 0.04-0.06 deg under floods at load 6; at most the 0.5 deg)

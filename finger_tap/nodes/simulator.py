@@ -245,7 +245,9 @@ class Simulator(FingerTapNode):
             self.get_logger().info(f"{counts['refused_schedules']} excitation_schedule entries off this node's /clock "
                                    f"refused, with {counts['off_clock']} of their commands")
         self.get_logger().info(f"{self._excitations.never_arrived} muscle_excitation messages never arrived "
-                               "(missing from their publishers' sequence numbers)")
+                               "(missing from their publishers' sequence numbers), "
+                               f"{self._excitations.before_first_seen} sent before the first taken from their "
+                               "publisher (before this node matched it)")
         super().close()
 
 

@@ -160,7 +160,10 @@ class ExcitationStream:
     Every message taken, valid or not, is tallied by its publisher (GID) and publication sequence
     number, so :attr:`never_arrived` says how many a publisher sent between its first and last
     message seen that this reader never got (dropped in transport, or by a full reader history
-    under a flood): a rejection count then adds up to what was published.
+    under a flood), and :attr:`before_first_seen` how many it sent before the first one this reader
+    got (a publisher's sequence starts at 1; a volatile reader takes nothing from before it matched
+    the publisher, and the publisher may match it first): a rejection count then adds up to what
+    was published.
     """
 
     #: Publishers tallied at most (a bound on the memory many short-lived publishers could take); others pass
@@ -176,6 +179,11 @@ class ExcitationStream:
     def never_arrived(self) -> int:
         """Messages missing from the sequence numbers of every tallied publisher, between its first and last."""
         return sum(max(0, last - first + 1 - taken) for first, last, taken in self._tally.values())
+
+    @property
+    def before_first_seen(self) -> int:
+        """Messages every tallied publisher sent before the first this reader got (its sequence starts at 1)."""
+        return sum(first - 1 for first, _last, _taken in self._tally.values())
 
     def _count(self, info: dict, sequence: object) -> None:
         """Tally one message of the publisher of ``info``."""
