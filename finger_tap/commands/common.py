@@ -20,6 +20,24 @@ def add_params_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers K`` or ``--scheduler ADDRESS``: where the Dask tasks run (checked by :func:`cluster_from`)."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="K",
+                       help="local worker processes, one thread each (default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers single-threaded, with "
+                            "finger_tap installed)")
+
+
+def cluster_from(args: argparse.Namespace) -> tuple[int | None, str | None]:
+    """(workers, scheduler) of :func:`add_cluster_arguments`' flags, checked (at least one worker): the arguments of
+    :func:`~finger_tap.population.runner.dask_client`."""
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    return args.workers, args.scheduler
+
+
 def plant_from(args: argparse.Namespace) -> Plant:
     """The validated plant of ``--params`` (or of the installed defaults)."""
     return load_plant(args.params)

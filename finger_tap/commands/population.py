@@ -7,7 +7,13 @@ import os
 import sys
 import time
 
-from finger_tap.commands.common import add_params_argument, problem_from, writable_folder
+from finger_tap.commands.common import (
+    add_cluster_arguments,
+    add_params_argument,
+    cluster_from,
+    problem_from,
+    writable_folder,
+)
 
 HELP = "sample subjects, find each one's maximum tapping frequency on Dask, and the global sensitivity"
 DESCRIPTION = (
@@ -29,11 +35,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--space", default=None, metavar="SPACE.yaml",
                    help="parameter space file (default: the installed config/population.yaml)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sample and of the solver (default 0)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="K",
-                       help="local worker processes, one thread each (default: one per core)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need finger_tap)")
+    add_cluster_arguments(p)
     p.add_argument("--quick", action="store_true",
                    help="small solve budgets and a 0.25 Hz bisection tolerance (CI and smoke runs)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out, skipping finished subjects")
@@ -44,11 +46,11 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from finger_tap.errors import InputError
     from finger_tap.optim import SolveSettings
+    from finger_tap.optim.schedule import duration
     from finger_tap.population import outputs
     from finger_tap.population.plan import open_run, plan_document, subjects
-    from finger_tap.population.progress import Progress, duration
+    from finger_tap.population.progress import Progress
     from finger_tap.population.runner import dask_client, run_subjects
     from finger_tap.population.sampling import DEFAULT_SAMPLES, design
     from finger_tap.population.search import SearchSettings
@@ -57,8 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from finger_tap.population.worker import state as worker_state
 
     out = writable_folder("--out", args.out)
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    cluster = cluster_from(args)
     plant, task = problem_from(args)
     space = load_space(args.space, plant)
     sample = design(space, args.method, args.samples or DEFAULT_SAMPLES[args.method], args.seed)
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
 
         tic, load = time.perf_counter(), os.getloadavg()[0]
         try:
-            with dask_client(args.workers, args.scheduler) as client:
+            with dask_client(*cluster) as client:
                 workers = len(client.scheduler_info()["workers"])
                 run_subjects(client, problem, todo, out, sample.digest()[:12], report)
                 states = sorted(client.run(worker_state).values(), key=lambda w: w["pid"])

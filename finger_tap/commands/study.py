@@ -6,7 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from finger_tap.commands.common import add_params_argument, problem_from, writable_file, writable_folder
+from finger_tap.commands.common import (
+    add_cluster_arguments,
+    add_params_argument,
+    cluster_from,
+    problem_from,
+    writable_file,
+    writable_folder,
+)
 
 HELP = "run the paper's study (sweeps, sensitivities, frequency response) and write a report"
 DESCRIPTION = ("Optimize every case of the study (frequency sweep, 50 % mass, small amplitude, specific tension), "
@@ -26,12 +33,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frequency", type=float, default=7.5, metavar="HZ",
                    help="last frequency of the sweep, Hz (default 7.5; 10 extends it)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the global search (default 0)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="K",
-                       help="local worker processes, one thread each (default: one per core)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers single-threaded, with "
-                            "finger_tap installed)")
+    add_cluster_arguments(p)
     p.add_argument("--rrd", metavar="FILE.rrd", help="also write every case's Rerun views (one recording per case)")
     p.add_argument("--report-only", action="store_true",
                    help="solve nothing: redo the frequency response, figures and REPORT.md from DIR/study.json")
@@ -50,8 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    cluster = cluster_from(args)
     plant, task = problem_from(args)
     plan = StudyPlan.make(task, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
     out = writable_folder("--out", args.out)
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     path = out / "study.json"
     results, parts = study_parts(plant, task, plan, path, say, overwrite=args.overwrite)  # before any worker starts
     try:
-        with dask_client(args.workers, args.scheduler) as client:
+        with dask_client(*cluster) as client:
             run_parts(client, parts, results, path, say)
             finish(plant, task, results, out, say, client)
     except KeyboardInterrupt:

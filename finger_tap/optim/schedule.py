@@ -20,8 +20,10 @@ from finger_tap.optim.records import StudyResults
 
 
 def duration(seconds: float) -> str:
-    """``42 s`` or ``12.5 min``."""
-    return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
+    """``42 s``, ``12.5 min`` or ``3.2 h``: a time left or taken, s."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
 @dataclass(frozen=True, eq=False)
