@@ -65,13 +65,22 @@ FIBER_BAND = (0.5, 1.5)
 #: IPOPT: exact Hessian (CasADi AD), MUMPS (sequential), adaptive barrier (the monotone rule
 #: started at mu = 0.1 let the bound barriers, on ~4000 bounded variables, dominate J: measured at
 #: 6 Hz, 500 iterations stuck at mu = 0.1), no bound relaxation (keeps a and r strictly inside
-#: their bounds, where the model's clamps are the identity).
+#: their bounds, where the model's clamps are the identity). MUMPS's workspace at 100 % more than its
+#: estimate instead of IPOPT's 1000 %: the same factorizations, without the system time of mapping the larger
+#: one afresh for each (0.2-0.5 s of a 600-interval solve; IPOPT enlarges it if a factorization needs more).
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
     "ipopt.linear_solver": "mumps", "ipopt.hessian_approximation": "exact",
     "ipopt.mu_strategy": "adaptive", "ipopt.bound_relax_factor": 0.0,
-    "ipopt.tol": 1e-8, "ipopt.max_iter": 1000,
+    "ipopt.tol": 1e-8, "ipopt.max_iter": 1000, "ipopt.mumps_mem_percent": 100,
 }
+#: ... from a guess that is an optimum already (a coarser mesh's): the monotone barrier rule from a small
+#: barrier parameter, the start pushed barely inside its bounds. The cold start's adaptive rule from
+#: mu = 0.1 first moves a good start back toward the central path (J from 15.07 to 24.3 in two
+#: iterations, 7.5 Hz); warm, the 12 free solves of the study took 30.6 s instead of 39.1 s, their J
+#: -1.27 % to +0.055 % (docs/COLLOCATION.md, "Warm-started finer meshes").
+WARM_START_OPTIONS = {**IPOPT_OPTIONS, "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
+                      "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8}
 
 
 @dataclass(frozen=True)
@@ -133,7 +142,9 @@ def _scales(p: np.ndarray, task: Task) -> tuple[np.ndarray, np.ndarray]:
 class Transcription:
     """The Hermite-Simpson NLP of one task on one uniform mesh of N intervals, with its IPOPT solver."""
 
-    def __init__(self, plant: Plant, problem: FreeProblem, intervals: int):
+    def __init__(self, plant: Plant, problem: FreeProblem, intervals: int, *, warm: bool = False):
+        """The NLP on ``intervals`` intervals; ``warm``: its solves start from an optimum (of a coarser mesh),
+        with :data:`WARM_START_OPTIONS`."""
         self.plant = plant
         self.problem = problem
         self.intervals = intervals
@@ -208,7 +219,8 @@ class Transcription:
 
         w = ca.vertcat(ca.vec(Z), ca.vec(Rn))
         self.rates = ca.Function("rates", [w], [R])
-        self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": OBJECTIVE_SCALE * J, "g": g}, IPOPT_OPTIONS)
+        self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": OBJECTIVE_SCALE * J, "g": g},
+                                 WARM_START_OPTIONS if warm else IPOPT_OPTIONS)
         self.costs = ca.Function("costs", [w], [J, J1, J2])
 
     def solve(self, guess_t: np.ndarray, guess_x: np.ndarray, guess_r: np.ndarray) -> MeshSolution:

@@ -2,7 +2,8 @@
 
 :func:`optimize_free` solves the Hermite-Simpson NLP (:mod:`finger_tap.optim.collocation`)
 on uniform meshes of ``first``, 2 ``first``, 4 ``first``, ... intervals per period, each
-warm-started from the previous optimum. Each mesh's control becomes a
+warm-started from the previous optimum (IPOPT from a small barrier parameter:
+:data:`~finger_tap.optim.collocation.WARM_START_OPTIONS`). Each mesh's control becomes a
 :class:`~finger_tap.model.table_excitation.TableExcitation` (the excitation that makes
 the model follow the collocation's activation rates, sampled ``samples_per_interval``
 times per interval, quadratic in triples). Refinement ends when J changes by less than
@@ -123,7 +124,7 @@ def optimize_free(plant: Plant, task: Task, *, periodic: bool = False, settings:
     meshes: list[MeshSolution] = []
     per_period = settings.first
     while True:
-        solution = Transcription(plant, problem, per_period * problem.periods).solve(*guess)
+        solution = Transcription(plant, problem, per_period * problem.periods, warm=bool(meshes)).solve(*guess)
         meshes.append(solution)
         excitation = _table(solution, plant, problem, settings.samples_per_interval)
         difference_fine = theta_difference(replay_solution(fine, problem, excitation, solution), solution)
