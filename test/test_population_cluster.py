@@ -201,3 +201,22 @@ def test_the_process_that_starts_a_local_cluster_keeps_its_environment_and_its_n
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     assert json.loads(out.stdout.splitlines()[-1]) == [10.0, [None, 20.0], [None, 30.0]], out.stdout
+
+
+def test_a_scheduler_whose_workers_run_several_threads_is_refused_and_one_of_single_threaded_workers_taken():
+    """Two solves in one worker process would share numpy's global random state (CMA-ES seeds and draws from it):
+    results depending on the schedule. A real scheduler, its workers threads of this process."""
+    from distributed import LocalCluster
+
+    from finger_tap.errors import InputError
+    from finger_tap.population.runner import dask_client
+
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        with pytest.raises(InputError, match=rf"--scheduler {address}: 1 of its 1 workers run more than one thread "
+                                             r"\(.*: 2\); .*--nthreads 1"):
+            with dask_client(scheduler=address):
+                pass
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with dask_client(scheduler=cluster.scheduler_address) as client:
+            assert client.submit(sum, [1, 2]).result() == 3

@@ -71,6 +71,11 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                 client = Client(scheduler, timeout="20s")
             except (OSError, TimeoutError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+            try:
+                single_threaded(client, scheduler)
+            except InputError:
+                client.close()
+                raise
             cluster = None
         else:
             # no dashboard; the scheduler's own HTTP endpoints (health, metrics) on a free port of 127.0.0.1
@@ -87,6 +92,20 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             if cluster is not None:
                 cluster.close()
             _restore(environ)
+
+
+def single_threaded(client, scheduler: str) -> None:
+    """Refuse a cluster whose workers run more than one thread each (an :class:`InputError` naming ``--scheduler``):
+    two solves in one process would share numpy's global random state, which CMA-ES seeds and draws from, and
+    BLAS's process-wide thread limit, so their results would depend on the schedule. Workers that join later
+    are not seen here."""
+    threads = {address: info["nthreads"] for address, info in client.scheduler_info()["workers"].items()}
+    several = {address: n for address, n in threads.items() if n != 1}
+    if several:
+        address, n = next(iter(several.items()))
+        raise InputError(f"--scheduler {scheduler}: {len(several)} of its {len(threads)} workers run more than one "
+                         f"thread ({address}: {n}); the solves need single-threaded workers "
+                         "(dask worker --nthreads 1), or their results would depend on the schedule")
 
 
 def _restore(environ: dict[str, str | None]) -> None:
