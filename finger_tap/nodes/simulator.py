@@ -244,10 +244,10 @@ class Simulator(FingerTapNode):
         if counts["refused_schedules"]:
             self.get_logger().info(f"{counts['refused_schedules']} excitation_schedule entries off this node's /clock "
                                    f"refused, with {counts['off_clock']} of their commands")
-        self.get_logger().info(f"{self._excitations.never_arrived} muscle_excitation messages never arrived "
-                               "(missing from their publishers' sequence numbers), "
-                               f"{self._excitations.before_first_seen} sent before the first taken from their "
-                               "publisher (before this node matched it)")
+        stream = self._excitations
+        self.get_logger().info(f"{stream.never_arrived} muscle_excitation messages never arrived (missing from their "
+                               f"publishers' sequence numbers); {stream.before_first_seen} published before the first "
+                               "this node took from their publisher (before the two matched)")
         super().close()
 
 
