@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import pyarrow.compute as pc
 
+from finger_tap.optim.records import write_json
 from finger_tap.population import figures, report
 from finger_tap.population.analysis import outcome, summarize
 from finger_tap.population.sampling import Design
@@ -40,9 +40,7 @@ def finish(out: Path, space: ParameterSpace, design: Design, run: dict[str, Any]
     summary = summarize(space, design, table, lowest, highest)
     doc = {"run": {k: run[k] for k in ("method", "samples", "seed", "subjects", "quick", "sample_sha256")},
            "sessions": sessions(out), **summary}
-    tmp = out / f".{SUMMARY}.tmp"
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, out / SUMMARY)
+    write_json(out / SUMMARY, doc)
     samples = table.filter(pc.equal(table.column("role"), "sample")).sort_by("subject")
     y = outcome(samples, lowest, highest)
     paper = summary.get("paper_subject", {}).get("f_max")

@@ -9,12 +9,12 @@ plan is this one; otherwise the command stops before any work, naming what diffe
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 from finger_tap import __version__
 from finger_tap.errors import InputError
+from finger_tap.optim.records import write_json
 from finger_tap.population.sampling import Design
 from finger_tap.population.subject import Problem, Subject, describe
 from finger_tap.population.table import finished_subjects
@@ -63,7 +63,5 @@ def open_run(out: Path, plan: dict[str, Any], resume: bool) -> set[int]:
     if finished_subjects(out):
         raise InputError(f"{out} holds subject files but no {RUN_FILE}: choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{RUN_FILE}.tmp")
-    tmp.write_text(json.dumps(normalized, indent=1) + "\n")
-    os.replace(tmp, path)
+    write_json(path, normalized)
     return set()
