@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
             run_parts(client, parts, results, path, say)
             finish(plant, task, results, out, say, client)
     except KeyboardInterrupt:
-        print(f"interrupted: finished cases are in {out / 'study.json'}; rerun to resume", file=sys.stderr)
+        print(f"interrupted: finished cases are in {path}; rerun to resume", file=sys.stderr)
         raise
     if rrd is not None:
         say(f"Rerun views -> {write_views(plant, task, results, rrd)}")
