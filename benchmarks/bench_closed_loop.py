@@ -23,8 +23,9 @@ import rclpy
 from std_srvs.srv import Trigger
 
 from finger_tap.commands.bringup import node_processes
+from finger_tap.ros.domains import lease_domain
 from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import ProcessGroup, ros_environment
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
@@ -38,7 +39,8 @@ RESET_AT = 10.0
 
 def scenario(name: str, first: str, gap: float, reset: bool, motion: float, run_dir: str) -> None:
     """One run: ``first`` started ``gap`` wall s before the other two; ``reset`` calls ~/reset at RESET_AT."""
-    domain = unique_domain_id(hash(name) % 1000)
+    lease = lease_domain()
+    domain = lease.domain_id
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     rclpy.init()
@@ -73,6 +75,7 @@ def scenario(name: str, first: str, gap: float, reset: bool, motion: float, run_
         origin = int(observer.stamps[0]) if observer.stamps.size else 0
         observer.close()
         rclpy.try_shutdown()
+        lease.release()
     since = (reset_ns - origin) * 1e-9 if reset_ns is not None else 0.0
     judged = rms[starts >= since + RECOVERY - 1e-9]
     print("  tracking per 1 s window, deg RMS: " + " ".join(f"{t:g}:{r:.2f}" for t, r in zip(starts, rms,

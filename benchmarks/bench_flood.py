@@ -24,14 +24,15 @@ import rclpy
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))  # the test fixtures' hostile node
 from fixtures.flood import flood_run
 
+from finger_tap.ros.domains import lease_domain
 from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import ProcessGroup, ros_environment
 
 KINDS = tuple(os.environ.get("FINGER_TAP_BENCH_FLOOD_KINDS", "short nan range huge garbage foreign").split())
 
 
 def main() -> None:
-    os.environ["ROS_DOMAIN_ID"] = str(unique_domain_id(11))
+    os.environ["ROS_DOMAIN_ID"] = str(lease_domain().domain_id)  # leased until this process ends
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     duration = float(os.environ.get("FINGER_TAP_BENCH_FLOOD", 5))
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; 5 kHz for {duration:g} s each")

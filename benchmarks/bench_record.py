@@ -23,6 +23,7 @@ from pathlib import Path
 from finger_tap.io.mcap_bag import read_bag
 from finger_tap.io.rerun_views import save_rrd
 from finger_tap.io.runs import run_from_topics
+from finger_tap.ros.domains import lease_domain
 
 FIXTURES = Path(__file__).resolve().parents[1] / "test" / "fixtures"
 sys.path.insert(0, str(FIXTURES.parent))  # the test fixtures' synthetic traffic
@@ -34,7 +35,8 @@ RATE = 1000.0  #: Hz
 
 def record(duration: float, workdir: Path) -> None:
     """Part 1: live recording; prints published vs written per topic, recorder CPU and peak memory."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(200 + os.getpid() % 30), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    domain = lease_domain().domain_id  # leased until this process ends
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     path = workdir / "live.mcap"
     recorder = subprocess.Popen([sys.executable, "-m", "finger_tap.nodes.recorder", "--ros-args", "-p",

@@ -75,10 +75,11 @@ def with_nodes() -> None:
     import rclpy
 
     from finger_tap.commands.bringup import node_processes
+    from finger_tap.ros.domains import lease_domain
     from finger_tap.ros.observer import Observer
-    from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+    from finger_tap.ros.processes import ProcessGroup, ros_environment
 
-    os.environ["ROS_DOMAIN_ID"] = str(unique_domain_id(11))
+    os.environ["ROS_DOMAIN_ID"] = str(lease_domain().domain_id)  # leased until this process ends
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
     with tempfile.TemporaryDirectory() as tmp:

@@ -24,8 +24,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from finger_tap.commands.bringup import node_processes
+from finger_tap.ros.domains import lease_domain
 from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import ProcessGroup, ros_environment
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
@@ -120,7 +121,7 @@ def lockstep(simulated: float, tmp: str, publish_rate: float) -> None:
 
 
 def main() -> None:
-    os.environ["ROS_DOMAIN_ID"] = str(unique_domain_id(7))
+    os.environ["ROS_DOMAIN_ID"] = str(lease_domain().domain_id)  # leased until this process ends
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     rclpy.init()

@@ -2,28 +2,35 @@
 
 from __future__ import annotations
 
-import itertools
 import signal
+from collections.abc import Iterator
 
 import pytest
 
-#: Salts of the domains the ``loop`` fixture takes, one per test (this process's id mixes in).
-_SALT = itertools.count(5000)
+
+@pytest.fixture
+def ros_domain(monkeypatch) -> Iterator[int]:
+    """A ROS_DOMAIN_ID leased for the test (no other process on this host that leases holds it:
+    :func:`~finger_tap.ros.domains.lease_domain`), set with localhost discovery in this process's environment,
+    which :func:`~finger_tap.ros.processes.ros_environment` passes on to the processes the test starts."""
+    from finger_tap.ros.domains import lease_domain
+
+    with lease_domain() as domain:
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        yield domain
 
 
 @pytest.fixture
-def loop(request, monkeypatch, tmp_path):
-    """(ProcessGroup, Observer) on a ROS domain of their own with localhost discovery; everything is stopped
-    afterwards. A module's ``OBSERVER_OPTIONS`` (a dict) are the Observer's keyword arguments."""
+def loop(request, ros_domain, tmp_path):
+    """(ProcessGroup, Observer) on a leased ROS domain (``ros_domain``) with localhost discovery; everything is
+    stopped afterwards. A module's ``OBSERVER_OPTIONS`` (a dict) are the Observer's keyword arguments."""
     import rclpy
 
     from finger_tap.ros.observer import Observer
-    from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+    from finger_tap.ros.processes import ProcessGroup, ros_environment
 
-    domain = unique_domain_id(next(_SALT))
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    group = ProcessGroup(tmp_path / "logs", ros_environment(domain))
+    group = ProcessGroup(tmp_path / "logs", ros_environment())
     rclpy.init()
     observer = Observer(**getattr(request.module, "OBSERVER_OPTIONS", {}))
     try:

@@ -13,18 +13,17 @@ from pathlib import Path
 import pytest
 
 from finger_tap.commands.bringup import AGREEMENT_LIMIT
-from finger_tap.ros.processes import ros_environment, unique_domain_id
+from finger_tap.ros.processes import ros_environment
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
-_SALT = iter(range(500, 1000))
 ALL_ZERO = "exit status: simulator 0, excitation_generator 0, optimizer 0"
 
 
 def bringup(tmp_path: Path, *args: str, coefficients: str | None = COEFFICIENTS) -> subprocess.Popen:
-    env = ros_environment(unique_domain_id(next(_SALT)))
+    env = ros_environment()  # the test's leased domain (``processes``)
     source = ["--coefficients", coefficients] if coefficients else []
     return subprocess.Popen([sys.executable, "-m", "finger_tap.cli", "bringup", *source,
                              "--run-dir", str(tmp_path / "run"), *args], cwd=tmp_path, env=env, text=True,
@@ -32,13 +31,19 @@ def bringup(tmp_path: Path, *args: str, coefficients: str | None = COEFFICIENTS)
 
 
 @pytest.fixture
-def processes():
+def processes(ros_domain):
+    """The bring-ups a test starts, on its leased domain; one still running at the end gets SIGTERM (it stops its
+    nodes, which run in sessions of their own: a SIGKILL would leave them running), SIGKILL after 60 s."""
     started: list[subprocess.Popen] = []
     yield started
     for proc in started:
         if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+            proc.terminate()
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def difference_rms(output: str) -> float:

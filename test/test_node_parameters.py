@@ -15,23 +15,20 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from finger_tap.model.plant import PLANT_SCHEMA
 from finger_tap.optim.task import TASK_SCHEMA
-from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("ros_domain")]  # every node on a leased domain
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
 
 
 @pytest.fixture
-def simulator(monkeypatch, tmp_path):
-    """A simulator node process and a parameter client of it, on a domain of their own."""
-    domain = unique_domain_id(9100)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+def simulator(ros_domain, tmp_path):
+    """A simulator node process and a parameter client of it, on the test's leased domain."""
     rclpy.init()
     node = rclpy.create_node("describe_client")
-    group = ProcessGroup(tmp_path, ros_environment(domain))
+    group = ProcessGroup(tmp_path, ros_environment())
     try:
         group.start_node(NodeProcess("simulator", {"publish_rate": 500.0}, PARAMS))
         client = AsyncParameterClient(node, "simulator")
@@ -80,7 +77,7 @@ def test_node_parameters_carry_unit_and_range_and_read_only_ones_refuse_a_set(si
 def _node(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "finger_tap.nodes", "simulator", "--ros-args", *args],
                           capture_output=True, text=True, timeout=120, cwd=cwd,
-                          env=ros_environment(unique_domain_id(9101)))
+                          env=ros_environment())
 
 
 def test_a_params_file_that_is_not_there_is_one_error_line(tmp_path):
@@ -111,7 +108,7 @@ def test_a_bad_parameter_is_one_error_line_and_status_2(override, message):
 def test_a_node_starts_with_no_ros_arguments_at_all():
     """``ros2 run finger_tap simulator`` with nothing after it: the defaults, no error (then SIGINT)."""
     proc = subprocess.Popen([sys.executable, "-m", "finger_tap.nodes", "simulator"], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=ros_environment(unique_domain_id(9102)),
+                            stderr=subprocess.STDOUT, text=True, env=ros_environment(),
                             start_new_session=True)
     try:
         for line in proc.stdout:

@@ -21,7 +21,7 @@ from finger_tap.commands.bringup import node_processes
 from finger_tap.model import default_plant, load_coefficients
 from finger_tap.optim import default_task
 from finger_tap.ros.observer import Observer
-from finger_tap.ros.processes import ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import ProcessGroup, ros_environment
 from finger_tap.ros.qos import offered
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -29,7 +29,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "finger.yaml")
 COEFFICIENTS = str(ROOT / "config" / "coefficients_6hz.yaml")
-_SALT = iter(range(1000))
 
 
 #: A topic each node publishes once it is up (its imports done, its node created).
@@ -139,10 +138,10 @@ def test_parameter_change_retunes_the_running_loop(loop, tmp_path):
 @pytest.mark.parametrize("override, named", [
     ("finger.mass:=-1.0", "finger.mass"), ("finger.masss:=1.0", "finger.masss"), ("rate:=0.0", "rate"),
     ("desired_rate:=300.0", "desired_rate")])
-def test_invalid_parameter_is_one_error_line_and_status_2(override, named):
+def test_invalid_parameter_is_one_error_line_and_status_2(ros_domain, override, named):
     res = subprocess.run([sys.executable, "-m", "finger_tap.nodes", "excitation_generator", "--ros-args",
                           "--params-file", PARAMS, "-p", override], capture_output=True, text=True, timeout=120,
-                         env=ros_environment(unique_domain_id(next(_SALT))))
+                         env=ros_environment())
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stderr and f"'{named}'" in res.stderr, res.stderr
 
@@ -157,7 +156,10 @@ def test_desired_joint_states_come_at_the_publish_rate(loop, tmp_path):
     assert set(np.diff(desired).tolist()) == {10_000_000}, np.diff(desired)
     assert set(np.diff(observer.stamps[1:]).tolist()) == {10_000_000}  # after the start sample, on the same grid
     both = observer.stamps[(observer.stamps >= desired[0]) & (observer.stamps <= desired[-1])]
-    assert both.size >= 20 and set(both) <= set(desired)  # the same stamps: one time line
+    assert both.size >= 20 and set(both) <= set(desired), (  # the same stamps: one time line
+        f"desired {desired[0]}..{desired[-1]} ns ({desired.size}), joint_states {observer.stamps[0]}.."
+        f"{observer.stamps[-1]} ns ({observer.stamps.size})\n" + group.log("simulator")[-3000:]
+        + group.log("excitation_generator")[-2000:])
     assert all(status == 0 for status in group.stop(signal.SIGINT).values())
 
 

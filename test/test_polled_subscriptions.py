@@ -12,17 +12,15 @@ from std_msgs.msg import Float64MultiArray
 
 from finger_tap import contract
 from finger_tap.ros.polling import PolledCallbackGroup, take_waiting
-from finger_tap.ros.processes import unique_domain_id
 from finger_tap.ros.qos import POLLED, offered
 
 pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
-def context(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+def context(ros_domain):
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=unique_domain_id(4242))
+    rclpy.init(context=context, domain_id=ros_domain)
     try:
         yield context
     finally:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ast
-import itertools
 import json
 import os
 import signal
@@ -23,22 +22,21 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, ReaderError
 
 from finger_tap.io.mcap_bag import read_bag
+from finger_tap.ros.processes import ros_environment
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-_DOMAINS = itertools.count(150 + os.getpid() % 40)
-
-
-def ros_environment(tmp_path: Path) -> dict[str, str]:
-    """Environment of a private DDS domain on localhost (and Rerun settings under ``tmp_path``)."""
-    return dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                PYTHONUNBUFFERED="1", XDG_CONFIG_HOME=str(tmp_path / "xdg"), XDG_DATA_HOME=str(tmp_path / "xdg"))
+def private_environment(tmp_path: Path, domain: int) -> dict[str, str]:
+    """Environment of the leased DDS domain ``domain`` (the ``ros_domain`` fixture's) on localhost, Rerun's
+    settings under ``tmp_path``."""
+    return ros_environment(domain, dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "xdg"),
+                                        XDG_DATA_HOME=str(tmp_path / "xdg")))
 
 
 @pytest.fixture
-def env(tmp_path) -> dict[str, str]:
-    """A private DDS domain on localhost for one test."""
-    return ros_environment(tmp_path)
+def env(tmp_path, ros_domain) -> dict[str, str]:
+    """The test's leased DDS domain on localhost."""
+    return private_environment(tmp_path, ros_domain)
 
 
 @contextmanager

@@ -18,7 +18,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from test_recorder import ros_environment
+from test_recorder import private_environment
 
 from finger_tap import contract
 
@@ -26,11 +26,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_recorded_bringup_matches_an_independent_subscriber(tmp_path, monkeypatch):
-    env = ros_environment(tmp_path)
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+def test_recorded_bringup_matches_an_independent_subscriber(tmp_path, ros_domain):
+    env = private_environment(tmp_path, ros_domain)
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    rclpy.init(context=context, domain_id=ros_domain)
     node = rclpy.create_node("bringup_witness", context=context)
     seen: dict[int, tuple[float, float, float]] = {}
 

@@ -16,7 +16,7 @@ import yaml
 from fixtures.rosbags_check import check_recording
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from test_recorder import ros_environment
+from test_recorder import private_environment
 
 from finger_tap.io.bag_directory import BagLayout
 
@@ -25,11 +25,11 @@ ROOT = Path(__file__).resolve().parents[1]
 COEFFICIENTS = ROOT / "config" / "coefficients_6hz.yaml"
 
 
-def bringup(tmp_path: Path, record: Path, *args: str) -> str:
+def bringup(tmp_path: Path, domain: int, record: Path, *args: str) -> str:
     result = subprocess.run(
         [sys.executable, "-m", "finger_tap.cli", "bringup", "--coefficients", str(COEFFICIENTS), "--record",
          str(record), "--run-dir", str(tmp_path / "run"), "--timeout", "300", *args],
-        env=ros_environment(tmp_path), capture_output=True, text=True, timeout=600)
+        env=private_environment(tmp_path, domain), capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "exit status: recorder 0" in result.stdout, result.stdout
     return result.stdout
@@ -72,16 +72,16 @@ def assert_complete_from_the_start(record: Path, period_ns: int) -> None:
     assert len(found["/muscle_states"]) == len(found["/joint_states"])
 
 
-def test_real_time_bringup_records_every_message_from_the_start(tmp_path):
+def test_real_time_bringup_records_every_message_from_the_start(tmp_path, ros_domain):
     record = tmp_path / "real_time.mcap"
-    out = bringup(tmp_path, record, "--duration", "2")
+    out = bringup(tmp_path, ros_domain, record, "--duration", "2")
     assert "every message the publishers sent since it matched them" in out or "lacks" in out, out
     assert_complete_from_the_start(record, 1_000_000)
 
 
-def test_lockstep_bringup_at_1khz_records_every_message(tmp_path):
+def test_lockstep_bringup_at_1khz_records_every_message(tmp_path, ros_domain):
     record = tmp_path / "lockstep_bag"
-    bringup(tmp_path, record, "--duration", "5", "--real-time-factor", "0", "--publish-rate", "1000")
+    bringup(tmp_path, ros_domain, record, "--duration", "5", "--real-time-factor", "0", "--publish-rate", "1000")
     assert (record / "metadata.yaml").is_file()
     assert_complete_from_the_start(record, 1_000_000)
     _, missing, joints, _ = sequences(record)

@@ -18,7 +18,7 @@ import pytest
 import yaml
 from fixtures.rosbags_check import check_recording
 from fixtures.small_disk import small_tmpfs
-from test_recorder import ros_environment
+from test_recorder import private_environment
 
 from finger_tap.commands.bringup import AGREEMENT_LIMIT
 
@@ -26,7 +26,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_disk_full_stops_the_recorder_cleanly_and_keeps_the_recording(tmp_path):
+def test_disk_full_stops_the_recorder_cleanly_and_keeps_the_recording(tmp_path, ros_domain):
     with small_tmpfs(tmp_path / "disk", "4m") as disk:
         record = disk / "bag"
         run_dir = tmp_path / "run"
@@ -34,7 +34,7 @@ def test_disk_full_stops_the_recorder_cleanly_and_keeps_the_recording(tmp_path):
             [sys.executable, "-m", "finger_tap.cli", "bringup", "--coefficients",
              str(ROOT / "config" / "coefficients_6hz.yaml"), "--duration", "300", "--real-time-factor", "0",
              "--record", str(record), "--run-dir", str(run_dir), "--timeout", "400"],
-            env=ros_environment(tmp_path), capture_output=True, text=True, timeout=600)
+            env=private_environment(tmp_path, ros_domain), capture_output=True, text=True, timeout=600)
         out = result.stdout + result.stderr
         assert result.returncode == 1, out
         assert "stopped (recorder exited early); exit status: recorder 1, simulator 0, excitation_generator 0, " \

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from fixtures.rosbags_check import check_recording
 from fixtures.synthetic import ALL_TOPICS, REPLAN_EVERY, Samples, trajectory, write_bag
-from test_recorder import process, published, publisher, recorder, ros_environment, stop
+from test_recorder import private_environment, process, published, publisher, recorder, stop
 
 from finger_tap.io.mcap_bag import read_bag
 from finger_tap.io.rerun_views import PLOTS, LiveStream, recording
@@ -312,13 +312,13 @@ def test_headless_screenshot_shows_lines_in_every_view(bag_path, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path):
+def test_live_stream_from_the_recorder_reaches_a_viewer(tmp_path, ros_domain):
     """``bringup --rerun``'s path: the recorder streams to a gRPC proxy; a viewer connecting later shows it all.
 
     The PNG is kept as test-artifacts/live_screenshot.png. The MCAP file the recorder writes at the
     same time converts with ``rerun mcap convert`` to one /joint_states/position scalar per message.
     """
-    env = ros_environment(tmp_path)
+    env = private_environment(tmp_path, ros_domain)
     port = free_port()
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     proxy = [RERUN, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]

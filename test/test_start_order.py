@@ -25,7 +25,7 @@ from finger_tap.model import default_plant
 from finger_tap.model.excitation import read_coefficient_file
 from finger_tap.optim import default_task
 from finger_tap.ros.observer import Observer, compare_offline
-from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment, unique_domain_id
+from finger_tap.ros.processes import NodeProcess, ProcessGroup, ros_environment
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -39,7 +39,6 @@ TRANSIENT = str(ROOT / "config" / "coefficients_6hz.yaml")
 MOTION = 10.0
 #: Issue 10's target: joint_states matched by stamp to desired_joint_states over 10 s at 6 Hz, deg RMS.
 TRACKING_TARGET = 1.5
-_SALT = iter(range(3000, 4000))
 
 
 @pytest.mark.parametrize("first, gap, optimizer, coefficients", [
@@ -48,18 +47,15 @@ _SALT = iter(range(3000, 4000))
     ("excitation_generator", 0.0, False, TRANSIENT)],
     ids=["simulator first", "simulator 3 s first", "generator first", "generator 3 s first, optimizer",
          "generator first, 3-cycle set"])
-def test_any_start_order_gives_one_time_line_and_the_sets_start(monkeypatch, tmp_path, first, gap, optimizer,
+def test_any_start_order_gives_one_time_line_and_the_sets_start(ros_domain, tmp_path, first, gap, optimizer,
                                                                  coefficients):
-    domain = unique_domain_id(next(_SALT))
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     nodes = {"simulator": NodeProcess("simulator", {}, PARAMS),
              "excitation_generator": NodeProcess("excitation_generator", {"coefficients_file": coefficients},
                                                  PARAMS)}
     order = [first, *(n for n in nodes if n != first)]
     rclpy.init()
     observer = Observer()
-    group = ProcessGroup(tmp_path, ros_environment(domain))
+    group = ProcessGroup(tmp_path, ros_environment())
     try:
         if optimizer:  # beside them, not solving: a solve's set would switch in mid-window (test_nodes_ros)
             group.start_node(NodeProcess("optimizer", {"frequency": 6.0, "solve_on_start": False}, PARAMS))

@@ -67,19 +67,19 @@ def test_rerun_turns_the_joint_about_y():
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_the_simulator_publishes_robot_description_latched(tmp_path):
+def test_the_simulator_publishes_robot_description_latched(tmp_path, ros_domain):
     """A subscriber that joins after the simulator started still gets the URDF (transient local)."""
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
-    from test_recorder import ros_environment
+    from test_recorder import private_environment
 
-    env = ros_environment(tmp_path)
+    env = private_environment(tmp_path, ros_domain)
     simulator = subprocess.Popen(
         [sys.executable, "-m", "finger_tap.nodes", "simulator", "--ros-args", "-p", "real_time_factor:=1.0"], env=env,
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    rclpy.init(context=context, domain_id=ros_domain)
     try:
         node = rclpy.create_node("urdf_witness", context=context)
         got: list[str] = []

@@ -121,7 +121,3 @@ class ProcessGroup:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-
-def unique_domain_id(salt: int = 0) -> int:
-    """A ROS_DOMAIN_ID in 1..100 from this process id and ``salt`` (tests running side by side differ)."""
-    return 1 + (os.getpid() * 31 + salt) % 100
