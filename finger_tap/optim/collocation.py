@@ -68,11 +68,14 @@ FIBER_BAND = (0.5, 1.5)
 #: their bounds, where the model's clamps are the identity). MUMPS's workspace at 100 % more than its
 #: estimate instead of IPOPT's 1000 %: the same factorizations, without the system time of mapping the larger
 #: one afresh for each (0.2-0.5 s of a 600-interval solve; IPOPT enlarges it if a factorization needs more).
+#: Its error tolerance 1e-6 (on the NLP with J times OBJECTIVE_SCALE): at IPOPT's 1e-8 the warm-started finer
+#: meshes spent up to 79 iterations where 13-25 reach the tolerance, and the replayed J of the study's 12 free
+#: optima moved by -0.70 % to +0.090 % (docs/COLLOCATION.md, "IPOPT's tolerance"), every mesh Solve_Succeeded.
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
     "ipopt.linear_solver": "mumps", "ipopt.hessian_approximation": "exact",
     "ipopt.mu_strategy": "adaptive", "ipopt.bound_relax_factor": 0.0,
-    "ipopt.tol": 1e-8, "ipopt.max_iter": 1000, "ipopt.mumps_mem_percent": 100,
+    "ipopt.tol": 1e-6, "ipopt.max_iter": 1000, "ipopt.mumps_mem_percent": 100,
 }
 #: ... from a guess that is an optimum already (a coarser mesh's): the monotone barrier rule from a small
 #: barrier parameter, the start pushed barely inside its bounds. The cold start's adaptive rule from
