@@ -8,7 +8,7 @@ PACKAGE = "finger_tap"
 
 #: Executables, one per node plus the `finger-tap` CLI (installed to lib/finger_tap for `ros2 run`).
 CONSOLE_SCRIPTS = [
-    "finger-tap = finger_tap.cli:main",
+    "finger-tap = finger_tap.cli:entry",
     "excitation_generator = finger_tap.nodes.excitation_generator:main",
     "simulator = finger_tap.nodes.simulator:main",
     "optimizer = finger_tap.nodes.optimizer:main",

@@ -14,6 +14,7 @@ import sys
 
 from finger_tap import __version__
 from finger_tap.errors import InputError
+from finger_tap.shutdown import freeze_for_exit
 
 #: Subcommands, in the order ``--help`` lists them.
 COMMANDS = ("simulate", "replay", "optimize", "study", "population", "bringup")
@@ -51,5 +52,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The console script: :func:`main`, then the process ends, without deallocating what it imported
+    (:func:`~finger_tap.shutdown.freeze_for_exit`; every command has closed its files when it returns)."""
+    status = main()
+    freeze_for_exit()
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

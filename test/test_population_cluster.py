@@ -111,7 +111,9 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_no_subject(space, baseline
     proc = _start(space, tmp_path)
     try:
         _wait_for_parts(proc, tmp_path, 1)  # both workers are now mid-task (4 tasks, 2 workers)
-        workers = [c for c in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(c.cmdline())]
+        # the workers are forked from the command's forkserver (population/forkserver.py): its children
+        [forkserver] = [c for c in psutil.Process(proc.pid).children() if "forkserver" in " ".join(c.cmdline())]
+        workers = forkserver.children()
         assert len(workers) == 2
         victim = workers[0]
         victim.send_signal(signal.SIGKILL)

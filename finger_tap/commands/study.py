@@ -43,20 +43,25 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from finger_tap.errors import InputError
-    from finger_tap.optim.records import StudyResults
-    from finger_tap.optim.schedule import run_parts
-    from finger_tap.optim.study import StudyPlan
-    from finger_tap.optim.study_outputs import finish
-    from finger_tap.optim.study_run import study_parts
-    from finger_tap.population.runner import dask_client
+    from finger_tap.population.forkserver import start_worker_imports
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     cluster = cluster_from(args)
     plant, task = problem_from(args)
-    plan = StudyPlan.make(task, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
     out = writable_folder("--out", args.out)
     rrd = writable_file("--rrd", args.rrd) if args.rrd else None
+    if not args.report_only and cluster[1] is None:
+        start_worker_imports()  # the local workers' imports, beside this process's own that follow
+
+    from finger_tap.optim.records import StudyResults
+    from finger_tap.optim.schedule import REPORT_WORK, run_parts
+    from finger_tap.optim.study import StudyPlan
+    from finger_tap.optim.study_outputs import finish, frequency_response
+    from finger_tap.optim.study_run import study_parts
+    from finger_tap.population.runner import dask_client
+
+    plan = StudyPlan.make(task, quick=args.quick, max_frequency=args.max_frequency, seed=args.seed)
     if args.report_only:
         finish(plant, task, StudyResults.read(out / "study.json"), out, print)
         return 0
@@ -69,8 +74,9 @@ def run(args: argparse.Namespace) -> int:
     results, parts = study_parts(plant, task, plan, path, say, overwrite=args.overwrite)  # before any worker starts
     try:
         with dask_client(*cluster) as client:
+            responses = client.submit(frequency_response, plant, plan.quick, priority=REPORT_WORK, pure=False)
             run_parts(client, parts, results, path, say)
-            finish(plant, task, results, out, say, client)
+            finish(plant, task, results, out, say, client, responses.result())
     except KeyboardInterrupt:
         print(f"interrupted: finished cases are in {path}; rerun to resume", file=sys.stderr)
         raise

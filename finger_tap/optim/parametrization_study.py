@@ -48,7 +48,7 @@ from finger_tap.optim.free_control import FreeSolution, MeshSettings, optimize_f
 from finger_tap.optim.guess import feedforward_guess
 from finger_tap.optim.parametrization_records import FreeRecord, ParametrizationResults, WarmStart, order_of
 from finger_tap.optim.records import CaseRecord, StudyFileError, StudyResults, backup
-from finger_tap.optim.schedule import Solve
+from finger_tap.optim.schedule import OTHERS, Solve, chain_lengths
 from finger_tap.optim.solve import Solution, SolveSettings, optimize
 from finger_tap.optim.study import REFERENCE_TENSION, Case, StudyPlan
 from finger_tap.optim.task import Task
@@ -269,11 +269,22 @@ class Comparison:
         self.plant, self.task, self.plan, self.results = plant, task, plan, results
         results.parametrization = open_part(results, plan, path, overwrite=overwrite, say=say)
         steps = plan.steps()
+        self._chain = chain_lengths({step: self._within(step, steps) for step in steps})
         self._todo = [step for step in steps if not step.done(results.parametrization)]
         self.done = len(steps) - len(self._todo)
 
     def left(self) -> int:
         return len(self._todo)
+
+    def _within(self, step: Step, steps: list[Step]) -> list[Step]:
+        """The steps of this part that ``step`` continues from: an order the orders between it and the study's,
+        a warm start the free optimum at its frequency."""
+        if step.kind == "order":
+            low, high = sorted((step.order, self.plan.base_order))
+            return [s for s in steps if s.kind == "order" and s.frequency == step.frequency and low < s.order < high]
+        if step.kind == "warm start":
+            return [s for s in steps if s.kind == "free" and s.frequency == step.frequency]
+        return []
 
     def _inputs(self, step: Step) -> tuple | None:
         """What ``step``'s solve takes besides the plant, task and plan, or None while some of it is not solved."""
@@ -300,7 +311,7 @@ class Comparison:
             function = {"free": solve_free, "order": solve_order, "warm start": solve_warm_start}[step.kind]
             solves.append(Solve(key=f"parametrization {step.label()}", label=f"parametrization: {step.label()}",
                                 function=function, arguments=(self.plant, self.task, self.plan, *inputs),
-                                take=functools.partial(self._take, step.kind)))
+                                take=functools.partial(self._take, step.kind), priority=OTHERS + self._chain[step]))
         return solves
 
     def _take(self, kind: str, result) -> str:

@@ -11,12 +11,20 @@ from __future__ import annotations
 
 import time
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from finger_tap.optim.records import StudyResults
+
+#: Priority tiers of the study's solves (Dask hands the highest waiting one to a free worker): the steady-state
+#: part's chain, one frequency after another, first; then the sweep, which the other Fourier cases, the orders and
+#: the steady part continue from; then the rest. Within a tier a part adds :func:`chain_lengths`. Below every solve,
+#: work for the report that needs none (the activation frequency response): it takes a worker's idle moments.
+STEADY_CHAIN, SWEEP, OTHERS, REPORT_WORK = 20_000, 10_000, 0, -1
+
+K = TypeVar("K", bound=Hashable)
 
 
 def duration(seconds: float) -> str:
@@ -36,9 +44,9 @@ class Solve:
     function: Callable[..., Any]
     arguments: tuple
     take: Callable[[Any], str]  #: adds the result to the study's results; returns the line that says what it found
-    #: Dask's priority among the solves waiting for a worker (higher first): the steady-state part's chain of
-    #: solves highest, then the sweep's that everything continues from, so that neither is left for the end
-    priority: int = 0
+    #: Dask's priority among the solves waiting for a worker (higher first): a tier (:data:`STEADY_CHAIN`,
+    #: :data:`SWEEP`, :data:`OTHERS`) plus, within it, the longest chain of solves waiting on this one
+    priority: int = OTHERS
 
 
 class Part(Protocol):
@@ -52,6 +60,21 @@ class Part(Protocol):
 
     def left(self) -> int:
         """Solves not handed out yet (as far as the part knows them: the steady part decides as it goes)."""
+
+
+def chain_lengths(inputs: Mapping[K, Sequence[K]]) -> dict[K, int]:
+    """For each solve of a part, the longest chain of the part's solves that continue from it, directly or through
+    others (0: none does); ``inputs`` maps each solve to those it continues from, listed before it.
+
+    Handing out the solve with the longer chain first keeps a chain from being left for the end, where the
+    solves along it would run one after another with the other workers idle (the small-amplitude sweep's every
+    other frequency, 2 to 10 Hz, each continuing from the one below: 9 solves in a row).
+    """
+    length = {key: 0 for key in inputs}
+    for key in reversed(list(inputs)):  # every solve after those it continues from
+        for before in inputs[key]:
+            length[before] = max(length[before], length[key] + 1)
+    return length
 
 
 def run_parts(client, parts: Sequence[Part], results: StudyResults, path: Path, say: Callable[[str], None]) -> None:

@@ -27,7 +27,7 @@ from finger_tap.optim.cycle import CycleError, PeriodMap
 from finger_tap.optim.floquet import stability
 from finger_tap.optim.periodic import PeriodicSettings, PeriodicSolution, optimize_periodic
 from finger_tap.optim.records import CaseRecord, StudyResults
-from finger_tap.optim.schedule import Solve
+from finger_tap.optim.schedule import STEADY_CHAIN, Solve
 from finger_tap.optim.steady_records import SteadyRecord, SteadyResults
 from finger_tap.optim.study import StudyPlan
 from finger_tap.optim.task import Task
@@ -186,7 +186,7 @@ class SteadyCycles:
         self._running = True
         return [Solve(key=f"steady {frequency:g} Hz", label=label, function=solve_steady,
                       arguments=(self.plant, self.task, self.plan, frequency, below[-1] if below else None, sweep_case),
-                      take=self._take, priority=2)]
+                      take=self._take, priority=STEADY_CHAIN)]
 
     def _take(self, result: SteadyRecord | str) -> str:
         self._running = False

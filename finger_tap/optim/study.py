@@ -27,7 +27,7 @@ from finger_tap.model import Excitation, Plant
 from finger_tap.optim.batch import BatchSimulator
 from finger_tap.optim.case_metrics import case_record
 from finger_tap.optim.records import CaseRecord, StudyFileError, StudyResults, backup
-from finger_tap.optim.schedule import Solve
+from finger_tap.optim.schedule import OTHERS, SWEEP, Solve, chain_lengths
 from finger_tap.optim.solve import SolveSettings, optimize
 from finger_tap.optim.task import Task
 
@@ -194,6 +194,7 @@ class FourierCases:
         self.plant, self.task, self.plan, self.results = plant, task, plan, results
         cases = plan.cases()
         self._inputs = {case: continued_from(case, cases[:k]) for k, case in enumerate(cases)}
+        self._chain = chain_lengths(self._inputs)
         self._todo = [case for case in cases if self._record(case) is None]
         self.done = len(cases) - len(self._todo)
 
@@ -212,7 +213,8 @@ class FourierCases:
             self._todo.remove(case)
             solves.append(Solve(key=case.label(), label=case.label(), function=solve_case,
                                 arguments=(self.plant, self.task, case, neighbours, self.plan.settings),
-                                take=functools.partial(self._take, case), priority=1 if case.group == "sweep" else 0))
+                                take=functools.partial(self._take, case),
+                                priority=(SWEEP if case.group == "sweep" else OTHERS) + self._chain[case]))
         return solves
 
     def _take(self, case: Case, record: CaseRecord) -> str:

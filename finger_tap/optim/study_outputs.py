@@ -73,11 +73,13 @@ def draw_figures(plant: Plant, task: Task, results: StudyResults, responses: lis
 
 
 def finish(plant: Plant, task: Task, results: StudyResults, out: Path, say: Callable[[str], None],
-           client=None) -> StudyResults:
-    """Add the response and criteria to the results, write study.json, figures (some on ``client``'s workers, if
-    given: :func:`draw_figures`) and REPORT.md."""
+           client=None, responses: list[OperatingPointResponse] | None = None) -> StudyResults:
+    """Add the response (``responses``, :func:`frequency_response`'s, computed here if None) and criteria to the
+    results, write study.json, figures (some on ``client``'s workers, if given: :func:`draw_figures`) and
+    REPORT.md."""
     say("frequency response of activation dynamics")
-    responses = frequency_response(plant, bool(results.plan.get("quick")))
+    if responses is None:
+        responses = frequency_response(plant, bool(results.plan.get("quick")))
     results.frequency_response = [summary(r) for r in responses]
     results.max_tapping_frequency = max_tapping_frequency(results.cases["sweep"], results.cases["small_amplitude"])
     results.write(out / "study.json")

@@ -1,7 +1,8 @@
 """Running the subjects on Dask distributed: one task per subject, each result on disk as it arrives.
 
-By default a LocalCluster on this machine, one single-threaded worker process per core, its
-scheduler on 127.0.0.1 and no dashboard; with ``scheduler`` the same code runs against an existing
+By default a LocalCluster on this machine, one single-threaded worker process per core (forked from
+the forkserver of :mod:`~finger_tap.population.forkserver`), its scheduler on 127.0.0.1 and no
+dashboard; with ``scheduler`` the same code runs against an existing
 cluster (``tcp://host:8786``, e.g. dask-jobqueue's SLURMCluster, README). Every worker is made ready
 by :class:`~finger_tap.population.worker.WarmUp` before its first task. Results stream back in
 completion order and each is written at once (:func:`~finger_tap.population.table.write_part`).
@@ -19,6 +20,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from finger_tap.errors import InputError
+from finger_tap.population.forkserver import restore_environ, start_worker_imports, worker_config
 from finger_tap.population.subject import Problem, Subject, SubjectRecord, evaluate
 from finger_tap.population.table import write_part
 from finger_tap.population.worker import WarmUp
@@ -27,25 +29,6 @@ from finger_tap.population.worker import WarmUp
 def default_workers() -> int:
     """One worker per core this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-#: Variables of Dask's default worker environment left out: ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed memory
-#: back to the system) fixes glibc's trim and mmap thresholds, so the solver's large numpy temporaries are mapped,
-#: faulted in and unmapped again each time: +7.5 and +13 % CPU over 8 quick subjects in one process (24 December).
-LEFT_OUT_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
-
-
-def worker_config() -> dict[str, object]:
-    """Dask settings of the workers this process starts (a LocalCluster's; a remote cluster's workers are started
-    with ``NUMBA_NUM_THREADS=1`` by whoever starts them: docs/POPULATION.md): Dask's worker environment with one
-    numba thread and without :data:`LEFT_OUT_ENVIRON`, and no statistical profiler. A nanny also sets them in this
-    process before it spawns its worker (:func:`dask_client` undoes that once the workers are up)."""
-    import dask
-
-    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
-               if k not in LEFT_OUT_ENVIRON}
-    return {"distributed.nanny.pre-spawn-environ": {**environ, "NUMBA_NUM_THREADS": 1},
-            "distributed.worker.profile.enabled": False}
 
 
 @contextlib.contextmanager
@@ -79,19 +62,20 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             cluster = None
         else:
             # no dashboard; the scheduler's own HTTP endpoints (health, metrics) on a free port of 127.0.0.1
+            start_worker_imports()
             cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             client = Client(cluster)
         try:
-            _restore(environ)
+            restore_environ(environ)
             client.register_plugin(WarmUp())
             yield client
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-            _restore(environ)
+            restore_environ(environ)
 
 
 def single_threaded(client, scheduler: str) -> None:
@@ -106,15 +90,6 @@ def single_threaded(client, scheduler: str) -> None:
         raise InputError(f"--scheduler {scheduler}: {len(several)} of its {len(threads)} workers run more than one "
                          f"thread ({address}: {n}); the solves need single-threaded workers "
                          "(dask worker --nthreads 1), or their results would depend on the schedule")
-
-
-def _restore(environ: dict[str, str | None]) -> None:
-    """Put these variables of this process's environment back to ``environ``'s values (None: unset)."""
-    for key, value in environ.items():
-        if value is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = value
 
 
 def run_subjects(client, problem: Problem, subjects: Sequence[Subject], out: Path, tag: str,

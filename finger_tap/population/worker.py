@@ -4,7 +4,7 @@
 including one the nanny restarts after a crash, before the worker takes tasks. It sets
 ``NUMBA_NUM_THREADS=1`` where numba is not loaded yet (a worker is one core; numba reads it at
 import, so this module imports nothing of numba or finger_tap's numerics at top level; a
-LocalCluster's workers get it before they start, :func:`~finger_tap.population.runner.worker_config`,
+LocalCluster's workers get it before they start, :func:`~finger_tap.population.forkserver.worker_config`,
 as distributed imports numba first), then solves a tiny problem in a thread
 (the worker's event loop keeps answering the scheduler) so that every kernel a subject uses is
 loaded from numba's on-disk cache, or compiled into it, once per worker process: a task then
@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
+
+from finger_tap.shutdown import freeze_for_exit
 
 #: What the warm-up found in this process (read back with ``client.run(state)``).
 _STATE: dict[str, float | int] = {}
@@ -68,7 +70,7 @@ def state() -> dict[str, float | int]:
 
 
 class WarmUp(WorkerPlugin):
-    """Per worker process: one numba thread, every kernel loaded before the first task."""
+    """Per worker process: one numba thread, every kernel loaded before the first task; a quick exit."""
 
     name = "finger-tap-warm-up"
 
@@ -78,3 +80,8 @@ class WarmUp(WorkerPlugin):
         tic = time.perf_counter()
         await asyncio.to_thread(warm_up)
         _STATE.update(warm_up_seconds=time.perf_counter() - tic, kernels_after_warm_up=loaded_kernels())
+
+    def teardown(self, worker) -> None:
+        """The worker is closing: its process exits next, and the LocalCluster's close waits for it (0.9 s for
+        two workers, 0.1 s frozen: :func:`freeze_for_exit`)."""
+        freeze_for_exit()
