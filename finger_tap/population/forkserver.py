@@ -51,11 +51,8 @@ def start_worker_imports() -> None:
     import multiprocessing
     import multiprocessing.forkserver
 
-    import dask
-
     multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_MODULES))
-    with dask.config.set(worker_config()):
-        spawn_environ = {k: str(v) for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items()}
+    spawn_environ = {k: str(v) for k, v in worker_config()["distributed.nanny.pre-spawn-environ"].items()}
     saved = {k: os.environ.get(k) for k in spawn_environ}
     os.environ.update(spawn_environ)
     try:
